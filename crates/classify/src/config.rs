@@ -9,8 +9,9 @@
 //!   2–3.5 px at 96 px, still resolved.
 //! - learning rate 1e-3 instead of 2e-5: training from scratch (no ImageNet weights can be
 //!   downloaded here) for few epochs; 2e-5 is a fine-tuning rate.
-//! - 20 epochs instead of 400, and every 5th frame of a press (`frame_stride`): frames of one
-//!   press are near-duplicates, so the stride loses little and makes an epoch 5× cheaper.
+//! - 20 epochs instead of 400, and 10 frames of each press spread through it
+//!   (`frames_per_press`; every 5th of the default 50): frames of one press are
+//!   near-duplicates, so this loses little and makes an epoch 5× cheaper.
 //!   Measured on the 2-core machine (shared, dev profile): 1.3 s per step of 16 at 96 px, and
 //!   23 ms to preprocess a frame; the default dataset (22 classes × 10 presses × 50 frames)
 //!   then gives ~3 960 training samples, 248 steps per epoch, ~5.4 min per epoch, so 20 epochs
@@ -41,8 +42,10 @@ pub struct TrainConfig {
     pub weight_decay: f64,
     /// Fraction of every class's presses held out for evaluation. Paper: 0.12.
     pub holdout_fraction: f64,
-    /// Use every n-th frame of a press (1 = all).
-    pub frame_stride: usize,
+    /// Use this many frames of each press, spread evenly from its first to its last (None:
+    /// every frame). Frames of one press are near-duplicates, so a few carry its information.
+    #[serde(default)]
+    pub frames_per_press: Option<usize>,
     /// Turn each training crop by 180° with probability ½.
     pub augment_half_turn: bool,
     /// Freeze stages 1–3 (when starting from loaded weights).
@@ -85,7 +88,7 @@ impl TrainConfig {
             learning_rate: 2e-5,
             weight_decay: 1e-4,
             holdout_fraction: 0.12,
-            frame_stride: 1,
+            frames_per_press: None,
             augment_half_turn: false,
             freeze_stages_1_to_3: false,
             torchvision_weights: None,
@@ -102,7 +105,7 @@ impl TrainConfig {
             epochs: 20,
             batch_size: 16,
             learning_rate: 1e-3,
-            frame_stride: 5,
+            frames_per_press: Some(10),
             augment_half_turn: true,
             ..Self::paper()
         }
@@ -144,8 +147,8 @@ impl TrainConfig {
         if self.output_px < 32 {
             return invalid("output_px", "must be at least 32 (ResNet18 downsamples 32×)");
         }
-        if self.epochs == 0 || self.batch_size == 0 || self.frame_stride == 0 {
-            return invalid("epochs, batch_size and frame_stride", "must be at least 1");
+        if self.epochs == 0 || self.batch_size == 0 || self.frames_per_press == Some(0) {
+            return invalid("epochs, batch_size and frames_per_press", "must be at least 1");
         }
         if !(self.learning_rate.is_finite() && self.learning_rate > 0.0) {
             return invalid("learning_rate", "must be positive");

@@ -129,10 +129,20 @@ impl Dataset {
 
     /// Every `stride`-th frame of each sensor of the given presses, in manifest order.
     pub fn frames(&self, presses: &BTreeSet<String>, stride: usize) -> Vec<FrameRef> {
+        self.frames_where(presses, |count| (0..count).step_by(stride.max(1)).collect())
+    }
+
+    /// Up to `per_press` frames of every press in `presses`, spread evenly from its first frame
+    /// to its last (None: every frame), for each sensor.
+    pub fn frames_spread(&self, presses: &BTreeSet<String>, per_press: Option<usize>) -> Vec<FrameRef> {
+        self.frames_where(presses, |count| spread(count, per_press.unwrap_or(count)))
+    }
+
+    fn frames_where(&self, presses: &BTreeSet<String>, pick: impl Fn(usize) -> Vec<usize>) -> Vec<FrameRef> {
         let mut frames = Vec::new();
         for p in self.presses.iter().filter(|p| presses.contains(&p.id)) {
             for sensor in &self.manifest.sensors {
-                for frame in (0..p.frames).step_by(stride.max(1)) {
+                for frame in pick(p.frames) {
                     frames.push(FrameRef { press: p.id.clone(), label: p.label, sensor: sensor.clone(), frame });
                 }
             }
@@ -257,5 +267,29 @@ impl Split {
             }
             None => Ok(()),
         }
+    }
+}
+
+/// `n` indices spread evenly over `0..count`, first and last included (all when `n ≥ count`).
+fn spread(count: usize, n: usize) -> Vec<usize> {
+    match n {
+        _ if n >= count => (0..count).collect(),
+        0 => Vec::new(),
+        1 => vec![count / 2],
+        _ => (0..n).map(|i| (i * (count - 1) + (n - 1) / 2) / (n - 1)).collect(),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::spread;
+
+    #[test]
+    fn spread_takes_evenly_spaced_frames_including_both_ends() {
+        assert_eq!(spread(50, 10), vec![0, 5, 11, 16, 22, 27, 33, 38, 44, 49]);
+        assert_eq!(spread(10, 10), (0..10).collect::<Vec<_>>());
+        assert_eq!(spread(4, 10), vec![0, 1, 2, 3]);
+        assert_eq!(spread(9, 1), vec![4]);
+        assert_eq!(spread(9, 0), Vec::<usize>::new());
     }
 }

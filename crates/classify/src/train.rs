@@ -161,7 +161,7 @@ pub fn train(
         }
         None => Split::by_press(&dataset, config.holdout_fraction, config.seed)?,
     };
-    let frames = dataset.frames(&split.train, config.frame_stride);
+    let frames = dataset.frames_spread(&split.train, config.frames_per_press);
     let presses_read: BTreeSet<String> = frames.iter().map(|f| f.press.clone()).collect();
     let net_config = NetConfig::default();
     let class_labels: Vec<u8> = (1..=net_config.num_classes as u8).collect();

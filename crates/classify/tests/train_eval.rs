@@ -21,7 +21,7 @@ fn tiny_config() -> TrainConfig {
         epochs: 16,
         batch_size: 12,
         learning_rate: 1e-3,
-        frame_stride: 1,
+        frames_per_press: None,
         augment_half_turn: false,
         ..TrainConfig::cpu()
     }

@@ -38,7 +38,7 @@ fn train_eval_and_classify_from_the_command_line() {
         output_px: 32,
         epochs: 2,
         batch_size: 4,
-        frame_stride: 1,
+        frames_per_press: None,
         ..pinch_classify::TrainConfig::cpu()
     };
     config.name = "tiny".into();
