@@ -53,6 +53,22 @@ pub trait Arm: Send {
     fn move_flange_to(&mut self, target: &Pose) -> Result<(), DeviceError>;
     /// Stop and hold the current pose.
     fn hold(&mut self) -> Result<(), DeviceError>;
+    /// Move towards `T_W_F`, stopping early once the tool pushes on something with
+    /// `stop_force_n` (a contact reflex, as Franka's collision thresholds give). The default
+    /// has no force sensing and makes the plain move.
+    fn move_flange_until_contact(&mut self, target: &Pose, stop_force_n: f64) -> Result<MoveEnd, DeviceError> {
+        let _ = stop_force_n;
+        self.move_flange_to(target).map(|()| MoveEnd::Reached)
+    }
+}
+
+/// How a guarded move ended.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum MoveEnd {
+    Reached,
+    /// Stopped on contact before the target.
+    Contact,
 }
 
 /// One frame of a DenseTact fingertip.
@@ -94,6 +110,12 @@ pub struct DepthFrame {
 /// The wrist depth camera.
 pub trait DepthCamera: Send {
     fn capture(&mut self) -> Result<DepthFrame, DeviceError>;
+}
+
+/// What a simulator knows and a pipeline may only record, never act on: the scoring truth.
+pub trait GroundTruth: Send {
+    /// Labels of the objects between the fingertips right now.
+    fn held_labels(&mut self) -> Vec<u8>;
 }
 
 /// The cell's clock: real time on hardware, simulated time in the simulator (where waiting

@@ -23,7 +23,8 @@ pub mod joint;
 
 pub use cloud::PointCloud;
 pub use device::{
-    Arm, Clock, DepthCamera, DepthFrame, DeviceError, Gripper, PinholeIntrinsics, TactileFrame, TactileSensor,
+    Arm, Clock, DepthCamera, DepthFrame, DeviceError, Gripper, GroundTruth, MoveEnd, PinholeIntrinsics, TactileFrame,
+    TactileSensor,
 };
 pub use image::{ImageError, RadialDepth, RgbImage};
 pub use joint::{GRIPPER_JOINT_COUNT, GripperJoints, JointState};

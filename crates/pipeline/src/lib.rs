@@ -10,11 +10,12 @@
 pub mod classifier;
 pub mod machine;
 pub mod record;
+pub mod report;
 mod state;
 
 pub use classifier::{ClassifierError, ObjectClassifier, Prediction, TactileView};
-pub use machine::{
-    Algorithms, BinLayout, Cell, GroundTruth, Pipeline, PipelineConfig, PipelineError, RunSummary, Start,
-};
+pub use machine::{Algorithms, BinLayout, Cell, FrameSink, Pipeline, PipelineConfig, PipelineError, RunSummary, Start};
+pub use pinch_core::GroundTruth;
 pub use record::{AttemptRecord, RecordError, RecordWriter, RunHeader, StateVisit, read_records};
+pub use report::{RunReport, SettingScore};
 pub use state::{Outcome, State};

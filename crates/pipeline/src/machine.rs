@@ -14,17 +14,14 @@ use pinch_control::grasp::{ApproachStage, ApproachStep, GraspError};
 use pinch_control::{
     BowlRegion, ContactMeasurement, ControlError, GraspConfig, InHandController, approach_waypoints, plan_grasp,
 };
-use pinch_core::{Arm, Clock, DepthCamera, DeviceError, Gripper, GripperJoints, Pose, TactileFrame, TactileSensor};
+use pinch_core::{
+    Arm, Clock, DepthCamera, DeviceError, Gripper, GripperJoints, GroundTruth, Pose, TactileFrame, TactileSensor,
+};
+use pinch_tactile::sensor::{write_depth_png_um, write_rgb_png};
 use pinch_tactile::{Perceiver, Perception};
 use serde::{Deserialize, Serialize};
 use std::time::Instant;
 use thiserror::Error;
-
-/// What the simulator knows and the pipeline may only record (never act on).
-pub trait GroundTruth: Send {
-    /// Labels of the objects between the fingertips right now.
-    fn held_labels(&mut self) -> Vec<u8>;
-}
 
 /// The devices of one sorting cell.
 pub struct Cell {
@@ -63,11 +60,18 @@ pub struct PipelineConfig {
     pub open_posture: GripperJoints,
     /// The closing command; the compliant gel takes up the difference to the object.
     pub closed_posture: GripperJoints,
+    /// The approach into the pile stops once the fingertips push on it with this force,
+    /// newtons (the arm's contact reflex), so the soft gels stay at the top of the pile.
+    pub contact_stop_force_n: f64,
+    /// Settling time after the lift before the fingertips are read, seconds.
+    pub sense_wait_s: f64,
     /// Inadequate depth frames tolerated in a row before the safe stop.
     pub max_detect_frames: usize,
     /// Labels that send the machine back to `initial` (21: two screws, 22: plane/nothing).
     pub reject_labels: Vec<u8>,
-    /// Classify from both fingertips (pinch's extension) instead of the right one only.
+    /// Act on the classification from both fingertips (pinch's extension, late fusion)
+    /// instead of the right one only. Both are computed and recorded either way, so one run
+    /// measures the two settings side by side.
     pub use_both_sensors: bool,
     pub bins: BinLayout,
 }
@@ -96,6 +100,13 @@ pub enum Start {
     Detect,
 }
 
+impl Start {
+    /// Where the attempt after one that ended in `outcome` starts.
+    pub fn after(outcome: &Outcome) -> Self {
+        if *outcome == Outcome::GraspFailed { Start::Detect } else { Start::Initial }
+    }
+}
+
 struct Step {
     next: State,
     reason: String,
@@ -108,13 +119,25 @@ fn go(next: State, reason: impl Into<String>) -> Result<Step, PipelineError> {
 /// What an attempt has gathered so far.
 #[derive(Default)]
 struct Scratch {
+    attempt: usize,
+    frames: Vec<std::path::PathBuf>,
     detect_frames: usize,
     plan: Option<pinch_control::GraspPlan>,
     grasp_sensed: Option<bool>,
     ground_truth: Option<Vec<u8>>,
     prediction: Option<Prediction>,
+    prediction_right_only: Option<Prediction>,
+    prediction_both: Option<Prediction>,
     control_steps: Option<usize>,
     outcome: Option<Outcome>,
+}
+
+/// Where the classification frames of the first attempts are saved (for reports).
+#[derive(Debug, Clone, PartialEq)]
+pub struct FrameSink {
+    pub dir: std::path::PathBuf,
+    /// Frames are saved for attempts `0..attempts`.
+    pub attempts: usize,
 }
 
 /// The state machine.
@@ -122,13 +145,15 @@ pub struct Pipeline {
     pub cell: Cell,
     pub algorithms: Algorithms,
     pub config: PipelineConfig,
+    /// Saves the frames each classification saw (RGB PNG, 16-bit depth PNG in µm).
+    pub frames: Option<FrameSink>,
 }
 
 impl Pipeline {
     /// Runs one attempt from `start` to its end and returns its record with the state to start
     /// the next one from. Device errors end in the safe stop and are returned in the record.
     pub fn run_attempt(&mut self, attempt: usize, start: Start) -> (AttemptRecord, Start) {
-        let mut scratch = Scratch::default();
+        let mut scratch = Scratch { attempt, ..Scratch::default() };
         let mut visits = Vec::new();
         let mut state = match start {
             Start::Initial => State::Initial,
@@ -156,16 +181,19 @@ impl Pipeline {
                 scratch.outcome = Some(Outcome::SafeStop { reason: step.reason });
             }
             if let Some(outcome) = scratch.outcome.take() {
-                let next_start = if outcome == Outcome::GraspFailed { Start::Detect } else { Start::Initial };
+                let next_start = Start::after(&outcome);
                 let record = AttemptRecord {
                     attempt,
                     states: visits,
                     grasp_sensed: scratch.grasp_sensed,
                     ground_truth_labels: scratch.ground_truth,
                     prediction: scratch.prediction,
+                    prediction_right_only: scratch.prediction_right_only,
+                    prediction_both: scratch.prediction_both,
                     control_steps: scratch.control_steps,
                     outcome,
-                    frames: Vec::new(),
+                    frames: scratch.frames,
+                    backend: Default::default(),
                 };
                 return (record, next_start);
             }
@@ -246,20 +274,24 @@ impl Pipeline {
         Ok(approach_waypoints(plan, &self.config.bowl, &self.config.grasp, &self.config.flange_to_gripper))
     }
 
+    fn waypoint(steps: &[ApproachStep], stage: ApproachStage, state: State) -> Result<Pose, PipelineError> {
+        steps
+            .iter()
+            .find_map(|step| match step {
+                ApproachStep::MoveFlange { target_w_flange, stage: s } if *s == stage => Some(*target_w_flange),
+                _ => None,
+            })
+            .ok_or(PipelineError::Algorithm { state, detail: format!("the approach has no {stage:?} waypoint") })
+    }
+
     fn move_to_stage(
         &mut self,
         steps: &[ApproachStep],
         stage: ApproachStage,
         state: State,
     ) -> Result<(), PipelineError> {
-        for step in steps {
-            if let ApproachStep::MoveFlange { target_w_flange, stage: s } = step
-                && *s == stage
-            {
-                return self.cell.arm.move_flange_to(target_w_flange).map_err(device(state));
-            }
-        }
-        Err(PipelineError::Algorithm { state, detail: format!("the approach has no {stage:?} waypoint") })
+        let target = Self::waypoint(steps, stage, state)?;
+        self.cell.arm.move_flange_to(&target).map_err(device(state))
     }
 
     fn ready_for_grasp(&mut self, scratch: &mut Scratch) -> Result<Step, PipelineError> {
@@ -271,11 +303,13 @@ impl Pipeline {
     fn grasp(&mut self, scratch: &mut Scratch) -> Result<Step, PipelineError> {
         let at = device(State::Grasp);
         let steps = self.approach(scratch)?;
-        self.move_to_stage(&steps, ApproachStage::Grasp, State::Grasp)?;
+        let grasp_pose = Self::waypoint(&steps, ApproachStage::Grasp, State::Grasp)?;
+        self.cell.arm.move_flange_until_contact(&grasp_pose, self.config.contact_stop_force_n).map_err(at)?;
         let closed = self.config.closed_posture;
         self.cell.gripper.set_joint_targets(&closed).map_err(at)?;
         self.cell.clock.wait(self.config.grasp.hold_s).map_err(at)?;
         self.move_to_stage(&steps, ApproachStage::Lift, State::Grasp)?;
+        self.cell.clock.wait(self.config.sense_wait_s).map_err(at)?;
         let sensed = self.sense_any()?;
         scratch.grasp_sensed = Some(sensed);
         scratch.ground_truth = self.cell.ground_truth.as_mut().map(|g| g.held_labels());
@@ -363,16 +397,29 @@ impl Pipeline {
         }
     }
 
+    fn classify(&mut self, views: &[TactileView<'_>]) -> Result<Prediction, PipelineError> {
+        self.algorithms
+            .classifier
+            .classify(views)
+            .map_err(|e| PipelineError::Algorithm { state: State::Classification, detail: format!("classifier: {e}") })
+    }
+
+    /// Classifies from the right fingertip alone (the paper) and from both (late fusion), and
+    /// acts on the one the config names.
     fn classification(&mut self, scratch: &mut Scratch) -> Result<Step, PipelineError> {
-        let (right, left) = self.capture_views(State::Classification)?;
-        let mut views = vec![TactileView { frame: &right.0, perception: &right.1 }];
-        if let Some((frame, perception)) = &left {
-            views.push(TactileView { frame, perception });
-        }
-        let prediction = self.algorithms.classifier.classify(&views).map_err(|e| PipelineError::Algorithm {
-            state: State::Classification,
-            detail: format!("classifier: {e}"),
-        })?;
+        let right = self.cell.right_sensor.capture().map_err(device(State::Classification))?;
+        let right_perception = self.perceive(&right, State::Classification)?;
+        let left = self.cell.left_sensor.capture().map_err(device(State::Classification))?;
+        let left_perception = self.perceive(&left, State::Classification)?;
+        scratch.ground_truth = self.cell.ground_truth.as_mut().map(|g| g.held_labels()).or(scratch.ground_truth.take());
+        self.save_frames(scratch, &[("right", &right), ("left", &left)])?;
+        let right_view = TactileView { frame: &right, perception: &right_perception };
+        let left_view = TactileView { frame: &left, perception: &left_perception };
+        let right_only = self.classify(std::slice::from_ref(&right_view))?;
+        let both = self.classify(&[right_view, left_view])?;
+        let prediction = if self.config.use_both_sensors { both } else { right_only };
+        scratch.prediction_right_only = Some(right_only);
+        scratch.prediction_both = Some(both);
         scratch.prediction = Some(prediction);
         if self.config.reject_labels.contains(&prediction.label) {
             let open = self.config.open_posture;
@@ -381,6 +428,21 @@ impl Pipeline {
             return go(State::Initial, format!("label {} (two objects or a plane): released", prediction.label));
         }
         go(State::Sort, format!("label {} ({:.0} %)", prediction.label, 100.0 * prediction.confidence))
+    }
+
+    fn save_frames(&self, scratch: &mut Scratch, frames: &[(&str, &TactileFrame)]) -> Result<(), PipelineError> {
+        let Some(sink) = self.frames.as_ref().filter(|s| scratch.attempt < s.attempts) else { return Ok(()) };
+        let failed = |e: String| PipelineError::Algorithm { state: State::Classification, detail: e };
+        std::fs::create_dir_all(&sink.dir).map_err(|e| failed(format!("{}: {e}", sink.dir.display())))?;
+        for (side, frame) in frames {
+            let stem = format!("attempt{:04}_{side}", scratch.attempt);
+            let rgb = sink.dir.join(format!("{stem}_rgb.png"));
+            let depth = sink.dir.join(format!("{stem}_depth_um.png"));
+            write_rgb_png(&rgb, &frame.rgb).map_err(|e| failed(e.to_string()))?;
+            write_depth_png_um(&depth, &frame.depth).map_err(|e| failed(e.to_string()))?;
+            scratch.frames.extend([rgb, depth]);
+        }
+        Ok(())
     }
 
     fn sort(&mut self, scratch: &mut Scratch) -> Result<Step, PipelineError> {

@@ -30,11 +30,21 @@ pub struct AttemptRecord {
     pub grasp_sensed: Option<bool>,
     /// Labels of the objects really between the fingertips (simulation only; for scoring).
     pub ground_truth_labels: Option<Vec<u8>>,
+    /// The prediction the machine acted on.
     pub prediction: Option<Prediction>,
+    /// The prediction from the right fingertip alone (the paper's setting).
+    #[serde(default)]
+    pub prediction_right_only: Option<Prediction>,
+    /// The prediction from both fingertips (late fusion of their class probabilities).
+    #[serde(default)]
+    pub prediction_both: Option<Prediction>,
     pub control_steps: Option<usize>,
     pub outcome: Outcome,
     /// Frames saved during the attempt.
     pub frames: Vec<PathBuf>,
+    /// What the backend adds (the simulator: which objects left the bowl), keyed by name.
+    #[serde(default, skip_serializing_if = "std::collections::BTreeMap::is_empty")]
+    pub backend: std::collections::BTreeMap<String, serde_json::Value>,
 }
 
 /// The first line of a record file.
@@ -168,9 +178,12 @@ mod tests {
             grasp_sensed: Some(true),
             ground_truth_labels: Some(vec![3]),
             prediction: Some(Prediction { label: 3, confidence: 0.9 }),
+            prediction_right_only: Some(Prediction { label: 3, confidence: 0.9 }),
+            prediction_both: Some(Prediction { label: 3, confidence: 0.95 }),
             control_steps: Some(7),
             outcome: Outcome::Sorted { label: 3 },
             frames: vec![],
+            backend: Default::default(),
         }
     }
 

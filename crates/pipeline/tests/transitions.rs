@@ -139,13 +139,19 @@ impl Clock for NoWait {
     }
 }
 
+/// Answers the next scripted label for the right sensor's view, and the same again for the
+/// fused two-sensor call of the same classification.
 struct ScriptedClassifier {
     labels: VecDeque<u8>,
+    last: Option<u8>,
 }
 impl ObjectClassifier for ScriptedClassifier {
     fn classify(&mut self, views: &[TactileView<'_>]) -> Result<Prediction, ClassifierError> {
         assert!(!views[0].perception.clusters.is_empty(), "the classifier is only asked about a sensed object");
-        Ok(Prediction { label: self.labels.pop_front().ok_or("no more scripted labels")?, confidence: 0.9 })
+        if views.len() == 1 {
+            self.last = Some(self.labels.pop_front().ok_or("no more scripted labels")?);
+        }
+        Ok(Prediction { label: self.last.ok_or("fused call before the right sensor's")?, confidence: 0.9 })
     }
 }
 
@@ -185,7 +191,7 @@ fn pipeline(script: Script, log: &Log) -> Pipeline {
     let algorithms = Algorithms {
         perceiver: Perceiver::new(&calibration, PerceptionConfig::default()).unwrap(),
         controller: InHandController::new(InHandConfig::default(), gripper).unwrap(),
-        classifier: Box::new(ScriptedClassifier { labels: script.labels.into() }),
+        classifier: Box::new(ScriptedClassifier { labels: script.labels.into(), last: None }),
     };
     let bin = Pose::translation(0.4, 0.2, 0.3);
     let config = PipelineConfig {
@@ -194,12 +200,14 @@ fn pipeline(script: Script, log: &Log) -> Pipeline {
         flange_to_gripper: Isometry3::identity(),
         open_posture: open,
         closed_posture: closed,
+        contact_stop_force_n: 8.0,
+        sense_wait_s: 0.3,
         max_detect_frames: 4,
         reject_labels: vec![21, 22],
         use_both_sensors: false,
         bins: BinLayout { bins: vec![(5, bin)], default_bin: Pose::translation(0.4, -0.2, 0.3) },
     };
-    Pipeline { cell, algorithms, config }
+    Pipeline { cell, algorithms, config, frames: None }
 }
 
 fn states(record: &AttemptRecord) -> Vec<State> {

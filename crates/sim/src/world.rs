@@ -59,7 +59,7 @@ use std::str::FromStr;
 use thiserror::Error;
 
 pub use attempt::{AttemptConfig, AttemptOutcome, AttemptTools, InHandOutcome, run_attempt};
-pub use devices::{SimArm, SimCell, SimDepthCamera, SimGripper, SimTactileSensor};
+pub use devices::{SimArm, SimCell, SimClock, SimDepthCamera, SimGripper, SimGroundTruth, SimTactileSensor};
 
 /// Collider user-data tags (low byte); objects carry their index in the bits above.
 pub const TABLE_TAG: u128 = 1;
@@ -360,6 +360,19 @@ pub struct SimWorld {
     last_interaction_s: f64,
     /// Whether the last step ran rapier.
     stepping: bool,
+    /// Objects released outside the bowl's footprint (module docs: the bins).
+    left_bowl: Vec<LeftBowl>,
+}
+
+/// An object that was let go outside the bowl's footprint: it falls into whatever lies below
+/// (a bin), and the world takes it out rather than simulate the fall.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct LeftBowl {
+    pub index: usize,
+    pub label: u8,
+    /// Where it was let go, `W`, metres.
+    pub position_w: [f64; 3],
+    pub time_s: f64,
 }
 
 impl SimWorld {
@@ -416,6 +429,7 @@ impl SimWorld {
             pile_top_z: 0.0,
             last_interaction_s: 0.0,
             stepping: false,
+            left_bowl: Vec::new(),
         })
     }
 
@@ -694,8 +708,57 @@ impl SimWorld {
         self.previous_tips = tips_after;
         self.time_s += dt;
         self.steps_taken += 1;
+        self.take_out_released_outside_bowl();
         if self.steps_taken.is_multiple_of(50) {
             self.update_pile_top();
+        }
+    }
+
+    /// Objects let go outside the bowl's footprint so far, in the order they left.
+    pub fn left_bowl(&self) -> &[LeftBowl] {
+        &self.left_bowl
+    }
+
+    /// Removes moving objects that no gel touches and that lie outside the bowl's rim circle:
+    /// released over a bin (or knocked out of the bowl).
+    fn take_out_released_outside_bowl(&mut self) {
+        let bowl = &self.config.bowl;
+        let rim_radius = 0.5 * bowl.rim_diameter_m + bowl.wall_thickness_m + bowl.collision_skin_m;
+        let touched: Vec<usize> = self.contacts.iter().flat_map(|c| c.touching.iter().map(|(i, _)| *i)).collect();
+        let outside: Vec<usize> = self
+            .remaining()
+            .filter(|(i, o)| self.physics.bodies[o.body].is_dynamic() && !touched.contains(i))
+            .filter(|(i, _)| {
+                let p = self.object_pose(*i).translation.vector;
+                (p.x - bowl.centre_xy_m[0]).hypot(p.y - bowl.centre_xy_m[1]) > rim_radius
+            })
+            .map(|(i, _)| i)
+            .collect();
+        for index in outside {
+            let p = self.object_pose(index).translation.vector;
+            let label = self.objects[index].label;
+            self.left_bowl.push(LeftBowl { index, label, position_w: [p.x, p.y, p.z], time_s: self.time_s });
+            self.remove_object(index);
+        }
+    }
+
+    /// Steps for up to `seconds`; once the world is quiescent (every object asleep or slower
+    /// than `speed_m_s`, the gripper at its targets) for `hold_s`, only the clock advances for
+    /// the rest, since a world at rest stays at rest.
+    pub fn wait_quiescent(&mut self, seconds: f64, speed_m_s: f64, hold_s: f64) {
+        let end = self.time_s + seconds;
+        let mut quiet_since: Option<f64> = None;
+        while self.time_s < end {
+            self.step();
+            if self.quiescent(speed_m_s) {
+                let since = *quiet_since.get_or_insert(self.time_s);
+                if self.time_s - since >= hold_s {
+                    self.advance_clock(end - self.time_s);
+                    return;
+                }
+            } else {
+                quiet_since = None;
+            }
         }
     }
 
@@ -727,6 +790,29 @@ impl SimWorld {
         for _ in 0..steps {
             self.step();
         }
+    }
+
+    /// Moves the flange towards `target` and stops once the gels push on something with
+    /// `stop_force_n` in total; `None` if neither happened within `timeout_s`.
+    pub fn move_flange_until_contact(
+        &mut self,
+        target: &Pose,
+        stop_force_n: f64,
+        timeout_s: f64,
+    ) -> Option<pinch_core::MoveEnd> {
+        self.gripper.move_flange_to(*target);
+        let end = self.time_s + timeout_s;
+        while self.time_s < end {
+            if !self.gripper.flange_moving() {
+                return Some(pinch_core::MoveEnd::Reached);
+            }
+            if self.gel_force_n() >= stop_force_n {
+                self.gripper.hold();
+                return Some(pinch_core::MoveEnd::Contact);
+            }
+            self.step();
+        }
+        None
     }
 
     /// Steps until the gripper has reached its targets, at most `timeout_s`; true if reached.
@@ -1021,6 +1107,12 @@ impl SimWorld {
     }
 
     /// Counts a sensor capture (each capture gets its own noise seed).
+    /// Restarts the capture counter that seeds the sensors' noise (e.g. at `attempt << 20`), so
+    /// that attempt `n` draws the same noise whether or not the run was resumed before it.
+    pub fn set_capture_counter(&mut self, captures: u64) {
+        self.captures = captures;
+    }
+
     pub fn next_capture(&mut self) -> u64 {
         self.captures += 1;
         self.captures

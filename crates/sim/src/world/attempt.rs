@@ -137,19 +137,10 @@ fn move_flange(world: &mut SimWorld, target: &pinch_core::Pose, config: &Attempt
 
 /// The advance into the pile: stops at the target or on contact (see `contact_stop_force_n`).
 fn guarded_move(world: &mut SimWorld, target: &pinch_core::Pose, config: &AttemptConfig) -> Result<(), String> {
-    world.gripper_mut().move_flange_to(*target);
-    let end = world.time_s() + config.motion_timeout_s;
-    while world.time_s() < end {
-        if !world.gripper().flange_moving() {
-            return Ok(());
-        }
-        if world.gel_force_n() >= config.contact_stop_force_n {
-            world.gripper_mut().hold();
-            return Ok(());
-        }
-        world.step();
+    match world.move_flange_until_contact(target, config.contact_stop_force_n, config.motion_timeout_s) {
+        Some(_) => Ok(()),
+        None => Err(format!("the flange did not reach the pile within {} s", config.motion_timeout_s)),
     }
-    Err(format!("the flange did not reach the pile within {} s", config.motion_timeout_s))
 }
 
 fn set_fingers(world: &mut SimWorld, separation_m: f64, config: &AttemptConfig) -> Result<(), String> {
@@ -164,20 +155,7 @@ fn set_fingers(world: &mut SimWorld, separation_m: f64, config: &AttemptConfig) 
 
 /// Waits `seconds`, stepping until the world is quiescent (module docs).
 fn wait(world: &mut SimWorld, seconds: f64, config: &AttemptConfig) {
-    let end = world.time_s() + seconds;
-    let mut quiet_since: Option<f64> = None;
-    while world.time_s() < end {
-        world.step();
-        if world.quiescent(config.quiescent_speed_m_s) {
-            let since = *quiet_since.get_or_insert(world.time_s());
-            if world.time_s() - since >= config.quiescent_hold_s {
-                world.advance_clock(end - world.time_s());
-                return;
-            }
-        } else {
-            quiet_since = None;
-        }
-    }
+    world.wait_quiescent(seconds, config.quiescent_speed_m_s, config.quiescent_hold_s);
 }
 
 fn measurement(tools: &AttemptTools, render: &TactileRender) -> Result<Option<ContactMeasurement>, WorldError> {

@@ -9,7 +9,8 @@
 use super::SimWorld;
 use crate::tactile::RenderOptions;
 use pinch_core::{
-    Arm, DepthCamera, DepthFrame, DeviceError, Gripper, GripperJoints, JointState, Pose, TactileFrame, TactileSensor,
+    Arm, Clock, DepthCamera, DepthFrame, DeviceError, Gripper, GripperJoints, GroundTruth, JointState, MoveEnd, Pose,
+    TactileFrame, TactileSensor,
 };
 use std::sync::{Arc, Mutex, MutexGuard};
 
@@ -50,6 +51,14 @@ impl SimCell {
     pub fn depth_camera(&self) -> SimDepthCamera {
         SimDepthCamera { cell: self.clone(), frame_period_s: 1.0 / 30.0 }
     }
+
+    pub fn clock(&self) -> SimClock {
+        SimClock { cell: self.clone(), quiescent_speed_m_s: 5e-3, quiescent_hold_s: 0.1 }
+    }
+
+    pub fn ground_truth(&self) -> SimGroundTruth {
+        SimGroundTruth { cell: self.clone() }
+    }
 }
 
 pub struct SimArm {
@@ -64,13 +73,7 @@ impl Arm for SimArm {
     }
 
     fn move_flange_to(&mut self, target: &Pose) -> Result<(), DeviceError> {
-        let finite = target.translation.vector.iter().chain(target.rotation.coords.iter()).all(|v| v.is_finite());
-        if !finite {
-            return Err(DeviceError::InvalidCommand {
-                device: "sim arm".into(),
-                detail: format!("non-finite flange target {target:?}"),
-            });
-        }
+        check_finite(target)?;
         let mut world = self.cell.world();
         world.gripper_mut().move_flange_to(*target);
         if world.run_until_gripper_settled(self.timeout_s) {
@@ -86,6 +89,29 @@ impl Arm for SimArm {
     fn hold(&mut self) -> Result<(), DeviceError> {
         self.cell.world().gripper_mut().hold();
         Ok(())
+    }
+
+    /// Stops when the gels push on the pile with `stop_force_n` in total.
+    fn move_flange_until_contact(&mut self, target: &Pose, stop_force_n: f64) -> Result<MoveEnd, DeviceError> {
+        check_finite(target)?;
+        self.cell.world().move_flange_until_contact(target, stop_force_n, self.timeout_s).ok_or_else(|| {
+            DeviceError::Timeout {
+                device: "sim arm".into(),
+                detail: format!("neither at the target nor in contact after {} s", self.timeout_s),
+            }
+        })
+    }
+}
+
+fn check_finite(target: &Pose) -> Result<(), DeviceError> {
+    let finite = target.translation.vector.iter().chain(target.rotation.coords.iter()).all(|v| v.is_finite());
+    if finite {
+        Ok(())
+    } else {
+        Err(DeviceError::InvalidCommand {
+            device: "sim arm".into(),
+            detail: format!("non-finite flange target {target:?}"),
+        })
     }
 }
 
@@ -148,5 +174,43 @@ impl DepthCamera for SimDepthCamera {
         let mut world = self.cell.world();
         world.run_for(self.frame_period_s);
         Ok(world.capture_depth())
+    }
+}
+
+/// Simulated time: waiting steps the world (the fingers reach their targets, objects settle),
+/// and once everything is at rest only the clock advances.
+pub struct SimClock {
+    cell: SimCell,
+    pub quiescent_speed_m_s: f64,
+    pub quiescent_hold_s: f64,
+}
+
+impl Clock for SimClock {
+    fn now_s(&mut self) -> f64 {
+        self.cell.world().time_s()
+    }
+
+    fn wait(&mut self, seconds: f64) -> Result<(), DeviceError> {
+        if !seconds.is_finite() || seconds < 0.0 {
+            return Err(DeviceError::InvalidCommand {
+                device: "sim clock".into(),
+                detail: format!("wait of {seconds} s"),
+            });
+        }
+        let mut world = self.cell.world();
+        world.wait_quiescent(seconds, self.quiescent_speed_m_s, self.quiescent_hold_s);
+        Ok(())
+    }
+}
+
+/// The simulator's truth about what the fingertips hold, for scoring.
+pub struct SimGroundTruth {
+    cell: SimCell,
+}
+
+impl GroundTruth for SimGroundTruth {
+    fn held_labels(&mut self) -> Vec<u8> {
+        let world = self.cell.world();
+        world.objects_between_fingertips().into_iter().map(|i| world.objects()[i].label).collect()
     }
 }

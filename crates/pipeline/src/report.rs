@@ -1,0 +1,366 @@
+//! The run report: success as the paper defines it (§IV-B, "the object was extracted from the
+//! pile and classified correctly", counted over all attempts), its breakdown, the confusion of
+//! the predictions against the simulator's ground truth, and the time spent per state.
+//!
+//! Every classification is made twice, from the right fingertip alone (the paper's setting) and
+//! from both fingertips (late fusion), so one run scores both. The machine acts on one of them;
+//! the other is scored as if it had been acted on, which is exact for the classification and
+//! sorting decision (what happens after sorting does not feed back into the score).
+
+use crate::{AttemptRecord, Outcome, Prediction, State};
+use serde::Serialize;
+use std::collections::BTreeMap;
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+
+/// The paper's demonstration figures (§IV-B, Fig. 9).
+pub mod paper {
+    pub const ATTEMPTS: usize = 225;
+    pub const SUCCESSFUL_GRASPS: usize = 198;
+    pub const FAILED_GRASPS: usize = 12;
+    pub const TWO_SCREWS_OR_PLANE: usize = 12;
+    pub const SUCCESS_RATE: f64 = 0.88;
+    pub const CONFUSION: &str = "labels 1 and 7 taken for 5, and 3 and 8 taken for 6 (a grasp on the head only)";
+}
+
+/// The class a ground truth stands for: the object's label, 21 for two or more objects, 22 for
+/// nothing between the fingertips.
+pub fn truth_class(labels: &[u8]) -> u8 {
+    match labels {
+        [] => 22,
+        [one] => *one,
+        _ => 21,
+    }
+}
+
+/// How one classification setting scores over a run.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct SettingScore {
+    /// `right only` or `both fingertips`.
+    pub name: String,
+    pub successes: usize,
+    pub success_rate: f64,
+    /// Classified as two objects or a plane (21, 22) and released.
+    pub rejected: usize,
+    /// Sorted into the wrong bin, or sorted while holding two objects or none.
+    pub misclassified: usize,
+    /// Classified attempts whose single held object got its own label.
+    pub correct_classifications: usize,
+    pub classified: usize,
+    /// `(truth class, predicted label) → count` over classified attempts.
+    pub confusion: BTreeMap<(u8, u8), usize>,
+}
+
+/// Time per state over a run, wall-clock seconds.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct StateTime {
+    pub state: State,
+    pub visits: usize,
+    pub total_s: f64,
+    pub mean_s: f64,
+}
+
+/// The summary of a run's records.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct RunReport {
+    pub attempts: usize,
+    /// Attempts whose lift left something on the fingertips (perception's verdict).
+    pub grasps_sensed: usize,
+    pub failed_grasps: usize,
+    pub lost_in_control: usize,
+    pub safe_stops: usize,
+    /// Grasps that held two or more objects (ground truth).
+    pub multiple_objects_held: usize,
+    pub right_only: SettingScore,
+    pub both: SettingScore,
+    /// Which setting the machine acted on.
+    pub acted_on_both: bool,
+    pub state_times: Vec<StateTime>,
+    pub wall_s: f64,
+    pub mean_attempt_wall_s: f64,
+}
+
+fn score(
+    name: &str,
+    records: &[AttemptRecord],
+    reject: &[u8],
+    pick: fn(&AttemptRecord) -> Option<Prediction>,
+) -> SettingScore {
+    let mut s = SettingScore {
+        name: name.into(),
+        successes: 0,
+        success_rate: 0.0,
+        rejected: 0,
+        misclassified: 0,
+        correct_classifications: 0,
+        classified: 0,
+        confusion: BTreeMap::new(),
+    };
+    for record in records {
+        let Some(prediction) = pick(record) else { continue };
+        let truth = truth_class(record.ground_truth_labels.as_deref().unwrap_or(&[]));
+        s.classified += 1;
+        *s.confusion.entry((truth, prediction.label)).or_default() += 1;
+        let correct = truth == prediction.label;
+        s.correct_classifications += usize::from(correct);
+        if reject.contains(&prediction.label) {
+            s.rejected += 1;
+        } else if correct {
+            s.successes += 1;
+        } else {
+            s.misclassified += 1;
+        }
+    }
+    s.success_rate = s.successes as f64 / records.len().max(1) as f64;
+    s
+}
+
+fn state_times(records: &[AttemptRecord]) -> Vec<StateTime> {
+    let mut times: Vec<StateTime> = Vec::new();
+    for visit in records.iter().flat_map(|r| &r.states) {
+        let entry = match times.iter_mut().position(|t| t.state == visit.state) {
+            Some(i) => &mut times[i],
+            None => {
+                times.push(StateTime { state: visit.state, visits: 0, total_s: 0.0, mean_s: 0.0 });
+                times.last_mut().expect("just pushed")
+            }
+        };
+        entry.visits += 1;
+        entry.total_s += visit.duration_s;
+    }
+    for t in &mut times {
+        t.mean_s = t.total_s / t.visits.max(1) as f64;
+    }
+    times.sort_by_key(|t| t.state as u8);
+    times
+}
+
+impl RunReport {
+    /// Scores `records` (with simulator ground truth); `reject` are the labels the machine
+    /// releases (21, 22).
+    pub fn new(records: &[AttemptRecord], reject: &[u8], acted_on_both: bool) -> Self {
+        let count = |f: fn(&Outcome) -> bool| records.iter().filter(|r| f(&r.outcome)).count();
+        let state_times = state_times(records);
+        let wall_s: f64 = records.iter().flat_map(|r| &r.states).map(|v| v.duration_s).sum();
+        Self {
+            attempts: records.len(),
+            grasps_sensed: records.iter().filter(|r| r.grasp_sensed == Some(true)).count(),
+            failed_grasps: count(|o| *o == Outcome::GraspFailed),
+            lost_in_control: count(|o| *o == Outcome::LostInControl),
+            safe_stops: count(Outcome::is_safe_stop),
+            multiple_objects_held: records
+                .iter()
+                .filter(|r| r.ground_truth_labels.as_ref().is_some_and(|l| l.len() > 1))
+                .count(),
+            right_only: score("right fingertip only (paper)", records, reject, |r| r.prediction_right_only),
+            both: score("both fingertips (late fusion)", records, reject, |r| r.prediction_both),
+            acted_on_both,
+            state_times,
+            wall_s,
+            mean_attempt_wall_s: wall_s / records.len().max(1) as f64,
+        }
+    }
+
+    /// The classes that occur in either setting's confusion, sorted.
+    pub fn confusion_labels(&self) -> Vec<u8> {
+        let mut labels: Vec<u8> =
+            [&self.right_only, &self.both].iter().flat_map(|s| s.confusion.keys().flat_map(|&(t, p)| [t, p])).collect();
+        labels.sort_unstable();
+        labels.dedup();
+        labels
+    }
+
+    /// A setting's confusion as a square matrix over [`Self::confusion_labels`] (rows: truth).
+    pub fn confusion_matrix(&self, setting: &SettingScore) -> (Vec<u8>, Vec<Vec<usize>>) {
+        let labels = self.confusion_labels();
+        let index = |l: u8| labels.iter().position(|&x| x == l).expect("label listed");
+        let mut counts = vec![vec![0; labels.len()]; labels.len()];
+        for (&(truth, predicted), &n) in &setting.confusion {
+            counts[index(truth)][index(predicted)] += n;
+        }
+        (labels, counts)
+    }
+}
+
+/// Files that go with the report.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct ReportFigures {
+    /// Confusion PNGs (right only, both), relative to the report.
+    pub confusion: Vec<PathBuf>,
+    /// Sample tactile frames, relative to the report: (caption, path).
+    pub frames: Vec<(String, PathBuf)>,
+}
+
+fn pct(x: f64) -> String {
+    format!("{:.1} %", 100.0 * x)
+}
+
+/// The report as Markdown. `title_line` says what ran (seed, model, pile).
+pub fn markdown(report: &RunReport, title_line: &str, figures: &ReportFigures) -> String {
+    let mut md = String::new();
+    let scaled = |n: usize| n as f64 * paper::ATTEMPTS as f64 / report.attempts.max(1) as f64;
+    let _ = writeln!(md, "# pinch demo report\n\n{title_line}\n");
+    let _ = writeln!(md, "## Summary\n");
+    let _ = writeln!(md, "Success as the paper defines it: the object was extracted from the pile and classified");
+    let _ = writeln!(
+        md,
+        "correctly, over all attempts. The machine acted on the {} setting.\n",
+        if report.acted_on_both { "two-fingertip" } else { "right-fingertip" }
+    );
+    let _ = writeln!(md, "| | this run | per 225 attempts | paper (§IV-B) |\n|---|---:|---:|---:|");
+    let _ = writeln!(md, "| attempts | {} | 225 | {} |", report.attempts, paper::ATTEMPTS);
+    let _ = writeln!(
+        md,
+        "| grasps sensed | {} | {:.0} | {} |",
+        report.grasps_sensed,
+        scaled(report.grasps_sensed),
+        paper::SUCCESSFUL_GRASPS
+    );
+    let _ = writeln!(
+        md,
+        "| failed grasps | {} | {:.0} | {} |",
+        report.failed_grasps,
+        scaled(report.failed_grasps),
+        paper::FAILED_GRASPS
+    );
+    for s in [&report.right_only, &report.both] {
+        let _ = writeln!(
+            md,
+            "| two objects or plane (21/22), {} | {} | {:.0} | {} |",
+            s.name,
+            s.rejected,
+            scaled(s.rejected),
+            paper::TWO_SCREWS_OR_PLANE
+        );
+        let _ =
+            writeln!(md, "| misclassified, {} | {} | {:.0} | — |", s.name, s.misclassified, scaled(s.misclassified));
+        let _ = writeln!(
+            md,
+            "| **success, {}** | **{}** | **{:.0}** | **{}** |",
+            s.name,
+            pct(s.success_rate),
+            scaled(s.successes),
+            pct(paper::SUCCESS_RATE)
+        );
+    }
+    let _ = writeln!(
+        md,
+        "| lost during in-hand control | {} | {:.0} | — |",
+        report.lost_in_control,
+        scaled(report.lost_in_control)
+    );
+    let _ = writeln!(
+        md,
+        "| grasps holding two or more objects (truth) | {} | {:.0} | — |",
+        report.multiple_objects_held,
+        scaled(report.multiple_objects_held)
+    );
+    let _ = writeln!(md, "| safe stops | {} | | — |\n", report.safe_stops);
+    let _ = writeln!(md, "The paper's confusion in its demonstration: {}.\n", paper::CONFUSION);
+    let _ = writeln!(md, "## Confusion (rows: ground truth; 21 = two or more objects held, 22 = nothing held)\n");
+    for (setting, png) in [&report.right_only, &report.both]
+        .into_iter()
+        .zip(figures.confusion.iter().map(Some).chain(std::iter::repeat(None)))
+    {
+        let _ = writeln!(
+            md,
+            "### {}\n\n{} of {} classifications correct.\n",
+            setting.name, setting.correct_classifications, setting.classified
+        );
+        if let Some(png) = png {
+            let _ = writeln!(md, "![{}]({})\n", setting.name, png.display());
+        }
+        let mistakes: Vec<String> = setting
+            .confusion
+            .iter()
+            .filter(|((t, p), _)| t != p)
+            .map(|((t, p), n)| format!("{t} → {p} ×{n}"))
+            .collect();
+        let _ = writeln!(md, "Mistakes: {}.\n", if mistakes.is_empty() { "none".into() } else { mistakes.join(", ") });
+    }
+    let _ =
+        writeln!(md, "## Time per state (wall clock)\n\n| state | visits | total s | mean s |\n|---|---:|---:|---:|");
+    for t in &report.state_times {
+        let _ = writeln!(md, "| {:?} | {} | {:.1} | {:.3} |", t.state, t.visits, t.total_s, t.mean_s);
+    }
+    let _ = writeln!(md, "\nWhole run: {:.1} s, {:.2} s per attempt.\n", report.wall_s, report.mean_attempt_wall_s);
+    if !figures.frames.is_empty() {
+        let _ = writeln!(md, "## Sample tactile frames (at classification)\n");
+        for (caption, path) in &figures.frames {
+            let _ = writeln!(md, "![{caption}]({})\n", path.display());
+        }
+    }
+    md
+}
+
+/// Writes the confusion PNGs beside `report.md` in `dir`, and the report itself (atomically).
+pub fn write_report(
+    dir: &Path,
+    report: &RunReport,
+    title_line: &str,
+    frames: Vec<(String, PathBuf)>,
+) -> Result<PathBuf, String> {
+    let mut figures = ReportFigures { confusion: Vec::new(), frames };
+    for (setting, file) in [(&report.right_only, "confusion_right.png"), (&report.both, "confusion_both.png")] {
+        let (labels, counts) = report.confusion_matrix(setting);
+        if labels.is_empty() {
+            continue;
+        }
+        pinch_viz::confusion::draw_confusion_png(&dir.join(file), &setting.name, &labels, &counts)
+            .map_err(|e| format!("{}: {e}", dir.join(file).display()))?;
+        figures.confusion.push(PathBuf::from(file));
+    }
+    let path = dir.join("report.md");
+    pinch_core::fs::write_atomic(&path, markdown(report, title_line, &figures).as_bytes())
+        .map_err(|e| format!("{}: {e}", path.display()))?;
+    Ok(path)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::StateVisit;
+
+    fn record(truth: &[u8], right: Option<u8>, both: Option<u8>, outcome: Outcome) -> AttemptRecord {
+        let p = |l: Option<u8>| l.map(|label| Prediction { label, confidence: 0.9 });
+        AttemptRecord {
+            attempt: 0,
+            states: vec![StateVisit { state: State::Grasp, duration_s: 2.0, exit_reason: String::new() }],
+            grasp_sensed: Some(outcome != Outcome::GraspFailed),
+            ground_truth_labels: Some(truth.to_vec()),
+            prediction: p(right),
+            prediction_right_only: p(right),
+            prediction_both: p(both),
+            control_steps: None,
+            outcome,
+            frames: vec![],
+            backend: Default::default(),
+        }
+    }
+
+    #[test]
+    fn success_counts_only_correctly_sorted_single_objects_over_all_attempts() {
+        let records = vec![
+            record(&[5], Some(5), Some(5), Outcome::Sorted { label: 5 }),
+            record(&[7], Some(5), Some(7), Outcome::Sorted { label: 5 }),
+            record(&[3, 6], Some(6), Some(21), Outcome::Sorted { label: 6 }),
+            record(&[], None, None, Outcome::GraspFailed),
+        ];
+        let report = RunReport::new(&records, &[21, 22], false);
+        assert_eq!(
+            (report.right_only.successes, report.right_only.misclassified, report.right_only.rejected),
+            (1, 2, 0)
+        );
+        assert_eq!((report.both.successes, report.both.misclassified, report.both.rejected), (2, 0, 1));
+        assert_eq!(report.right_only.success_rate, 0.25);
+        assert_eq!((report.failed_grasps, report.multiple_objects_held), (1, 1));
+        assert_eq!(report.both.confusion[&(21, 21)], 1, "two held objects are class 21");
+        assert_eq!(report.state_times[0].total_s, 8.0);
+        let (labels, counts) = report.confusion_matrix(&report.right_only);
+        assert_eq!(labels, vec![5, 6, 7, 21]);
+        assert_eq!(counts[2][0], 1, "7 taken for 5");
+        let md = markdown(&report, "test", &ReportFigures::default());
+        assert!(md.contains("| **success, right fingertip only (paper)** | **25.0 %**"), "{md}");
+        assert!(md.contains("7 → 5 ×1"), "{md}");
+    }
+}
