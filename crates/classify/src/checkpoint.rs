@@ -20,7 +20,8 @@ use crate::config::TrainConfig;
 use crate::model::{ClassifierNet, NUM_CLASSES, NetConfig};
 use crate::{CHANNELS, ChannelStats, CropConfig};
 use burn::prelude::*;
-use burn::store::{ModuleSnapshot, SafetensorsStore};
+use burn::store::{FloatCastAdapter, HalfPrecisionAdapter, ModuleSnapshot, SafetensorsStore};
+use burn::tensor::DType;
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 use thiserror::Error;
@@ -171,9 +172,31 @@ fn write(path: &Path, bytes: &[u8]) -> Result<(), ModelError> {
     pinch_core::fs::write_atomic(path, bytes).map_err(io(path))
 }
 
-/// Saves the weights, then the sidecar (with the weights' fingerprint).
+/// How the weights are stored on disk; they are always computed in f32.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum StoredPrecision {
+    F32,
+    /// Convolutions and linear layers in f16 (half the file); batch norms stay f32, since
+    /// their running variances underflow in f16 (burn-store's `HalfPrecisionAdapter`).
+    F16,
+}
+
+/// Saves the weights in f32, then the sidecar (with the weights' fingerprint).
 pub fn save_model(files: &ModelFiles, net: &ClassifierNet, meta: &ModelMeta) -> Result<(), ModelError> {
+    save_model_as(files, net, meta, StoredPrecision::F32)
+}
+
+/// Saves the weights at `precision`, then the sidecar.
+pub fn save_model_as(
+    files: &ModelFiles,
+    net: &ClassifierNet,
+    meta: &ModelMeta,
+    precision: StoredPrecision,
+) -> Result<(), ModelError> {
     let mut store = SafetensorsStore::from_bytes(None).metadata("format", MODEL_FORMAT);
+    if precision == StoredPrecision::F16 {
+        store = store.with_to_adapter(HalfPrecisionAdapter::new());
+    }
     net.save_into(&mut store).map_err(|e| invalid(&files.weights, format!("cannot serialise the weights: {e}")))?;
     let bytes = store.get_bytes().map_err(|e| invalid(&files.weights, format!("cannot serialise the weights: {e}")))?;
     let meta = ModelMeta {
@@ -213,7 +236,7 @@ pub fn load_model(files: &ModelFiles, device: &Device) -> Result<(ClassifierNet,
         ));
     }
     let mut net = ClassifierNet::new(&meta.net, device);
-    let mut store = SafetensorsStore::from_bytes(Some(bytes));
+    let mut store = SafetensorsStore::from_bytes(Some(bytes)).with_from_adapter(FloatCastAdapter::to(DType::F32));
     net.load_from(&mut store).map_err(|e| {
         invalid(
             &files.weights,
@@ -230,6 +253,18 @@ pub fn load_model(files: &ModelFiles, device: &Device) -> Result<(ClassifierNet,
         ));
     }
     Ok((net, meta))
+}
+
+/// Copies the model at `from` to `to` with its weights stored at `precision`, together with its
+/// split (so that evaluating the copy uses the same held-out presses).
+pub fn export_model(from: &ModelFiles, to: &ModelFiles, precision: StoredPrecision) -> Result<ModelMeta, ModelError> {
+    let (net, meta) = load_model(from, &Device::flex())?;
+    save_model_as(to, &net, &meta, precision)?;
+    if from.split().exists() {
+        let split = std::fs::read(from.split()).map_err(io(&from.split()))?;
+        write(&to.split(), &split)?;
+    }
+    read_meta(to)
 }
 
 /// Checks that a model has the paper's 22 classes, labels 1–22.

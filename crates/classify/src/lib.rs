@@ -22,7 +22,7 @@ pub mod model;
 pub mod preprocess;
 pub mod train;
 
-pub use checkpoint::{ModelFiles, ModelMeta};
+pub use checkpoint::{ModelFiles, ModelMeta, StoredPrecision, export_model};
 pub use classes::label_name;
 pub use config::TrainConfig;
 pub use infer::{Classifier, ObjectPrediction};

@@ -315,3 +315,26 @@ fn bad_datasets_are_refused_with_the_file_named() {
     let err = train_error(&dir.path().join("nowhere"));
     assert!(err.contains("nowhere/manifest.json"), "{err}");
 }
+
+#[test]
+fn an_f16_export_is_half_the_size_and_predicts_as_the_f32_model() {
+    let t = trained();
+    let dir = tempfile::tempdir().unwrap();
+    let half = ModelFiles::new(dir.path().join("half.safetensors"));
+    let meta = pinch_classify::export_model(&t.files, &half, pinch_classify::StoredPrecision::F16).unwrap();
+    let full_bytes = std::fs::metadata(&t.files.weights).unwrap().len();
+    assert!(meta.weights_bytes < full_bytes * 6 / 10, "{} vs {full_bytes} bytes", meta.weights_bytes);
+    assert!(half.split().exists(), "the split travels with the copy");
+    let layout = DatasetLayout::new(dataset());
+    let id = t.report.split.heldout.iter().next().unwrap();
+    let rgb = read_rgb_png(&layout.rgb(id, "right", 1)).unwrap();
+    let depth = read_depth_png_um(&layout.depth(id, "right", 1)).unwrap();
+    let predict = |files: &ModelFiles| {
+        Classifier::load(files, None).unwrap().classify_frame(&rgb, &depth, Path::new("frame")).unwrap()
+    };
+    for (a, b) in predict(&t.files).iter().zip(predict(&half).iter()) {
+        assert_eq!(a.label, b.label);
+        let largest = a.probabilities.iter().zip(&b.probabilities).map(|(x, y)| (x - y).abs()).fold(0.0, f32::max);
+        assert!(largest < 0.02, "f16 storage moves a probability by {largest}");
+    }
+}
