@@ -14,7 +14,9 @@ pub mod report;
 mod state;
 
 pub use classifier::{ClassifierError, ObjectClassifier, Prediction, TactileView};
-pub use machine::{Algorithms, BinLayout, Cell, FrameSink, Pipeline, PipelineConfig, PipelineError, RunSummary, Start};
+pub use machine::{
+    Algorithms, BinLayout, Cell, FrameSink, Pipeline, PipelineConfig, PipelineError, RunSummary, Start, TactileClosing,
+};
 pub use pinch_core::GroundTruth;
 pub use record::{AttemptRecord, RecordError, RecordWriter, RunHeader, StateVisit, read_records};
 pub use report::{RunReport, SettingScore};

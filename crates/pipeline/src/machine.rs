@@ -65,6 +65,8 @@ pub struct PipelineConfig {
     pub contact_stop_force_n: f64,
     /// Settling time after the lift before the fingertips are read, seconds.
     pub sense_wait_s: f64,
+    /// Close under tactile feedback (None: command `closed_posture` at once).
+    pub tactile_closing: Option<TactileClosing>,
     /// Inadequate depth frames tolerated in a row before the safe stop.
     pub max_detect_frames: usize,
     /// Labels that send the machine back to `initial` (21: two screws, 22: plane/nothing).
@@ -74,6 +76,40 @@ pub struct PipelineConfig {
     /// measures the two settings side by side.
     pub use_both_sensors: bool,
     pub bins: BinLayout,
+}
+
+/// Closing under tactile feedback: the fingers close in small steps from `start_separation_m`
+/// and stop once the right fingertip's perception finds a cluster, then squeeze `squeeze_m`
+/// further (never past `closed_posture`). Stopping at the first sensed contact keeps the gels'
+/// overlap — the lens in which anything is pinched — as small as the held object allows,
+/// instead of squeezing a clump to a fixed separation (the XL430s' current limit does the same
+/// on the real gripper, more crudely).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct TactileClosing {
+    /// Fingertip centre separation the fingers jump to before stepping, metres.
+    pub start_separation_m: f64,
+    /// Separation the fingers close to at most, metres.
+    pub min_separation_m: f64,
+    pub step_m: f64,
+    pub squeeze_m: f64,
+    /// When the right gel is already pressed (on the pile) at the start: count as contact only
+    /// once it is this much deeper, metres. None: any cluster counts, so a gel pressed at the
+    /// start stops the closing there. Measured on the simulated pile (12-attempt runs, seed 1):
+    /// None held one object in 6 of 8 grasps and failed 2 when the descent had already pressed
+    /// the right gel; a 1 mm gain held clumps of 2–5 screws in 3 of 5.
+    pub contact_gain_m: Option<f64>,
+}
+
+impl Default for TactileClosing {
+    fn default() -> Self {
+        Self {
+            start_separation_m: 0.040,
+            min_separation_m: 0.026,
+            step_m: 0.001,
+            squeeze_m: 0.001,
+            contact_gain_m: None,
+        }
+    }
 }
 
 /// The algorithms the states call.
@@ -305,8 +341,13 @@ impl Pipeline {
         let steps = self.approach(scratch)?;
         let grasp_pose = Self::waypoint(&steps, ApproachStage::Grasp, State::Grasp)?;
         self.cell.arm.move_flange_until_contact(&grasp_pose, self.config.contact_stop_force_n).map_err(at)?;
-        let closed = self.config.closed_posture;
-        self.cell.gripper.set_joint_targets(&closed).map_err(at)?;
+        match self.config.tactile_closing {
+            Some(closing) => self.close_until_sensed(&closing)?,
+            None => {
+                let closed = self.config.closed_posture;
+                self.cell.gripper.set_joint_targets(&closed).map_err(at)?;
+            }
+        }
         self.cell.clock.wait(self.config.grasp.hold_s).map_err(at)?;
         self.move_to_stage(&steps, ApproachStage::Lift, State::Grasp)?;
         self.cell.clock.wait(self.config.sense_wait_s).map_err(at)?;
@@ -321,6 +362,41 @@ impl Pipeline {
             scratch.outcome = Some(Outcome::GraspFailed);
             go(State::Detect, "the fingertips sense nothing after the lift")
         }
+    }
+
+    /// See [`TactileClosing`]. Each right-sensor capture lets the fingers move for one frame.
+    /// Contact is a cluster on the right fingertip (see `contact_gain_m` for a gel that the
+    /// descent already pressed).
+    fn close_until_sensed(&mut self, closing: &TactileClosing) -> Result<(), PipelineError> {
+        let at = device(State::Grasp);
+        let posture = |s: f64, model: &pinch_kinematics::GripperModel| {
+            model.facing_posture(s).map_err(|e| PipelineError::Algorithm {
+                state: State::Grasp,
+                detail: format!("closing posture at {s} m: {e}"),
+            })
+        };
+        let mut separation = closing.start_separation_m;
+        let mut baseline: Option<Option<f64>> = None;
+        loop {
+            let q = posture(separation, self.algorithms.controller.gripper())?;
+            self.cell.gripper.set_joint_targets(&q).map_err(at)?;
+            let frame = self.cell.right_sensor.capture().map_err(at)?;
+            let deepest = self.perceive(&frame, State::Grasp)?.largest().map(|c| c.deformation_depth_m);
+            let start = *baseline.get_or_insert(deepest);
+            let sensed = match (start, deepest, closing.contact_gain_m) {
+                (Some(before), Some(now), Some(gain)) => now >= before + gain,
+                (_, Some(_), _) => true,
+                (_, None, _) => false,
+            };
+            if sensed || separation <= closing.min_separation_m {
+                break;
+            }
+            separation = (separation - closing.step_m).max(closing.min_separation_m);
+        }
+        let squeezed = (separation - closing.squeeze_m).max(closing.min_separation_m);
+        tracing::debug!(contact_at_m = separation, squeezed_to_m = squeezed, "tactile closing");
+        let q = posture(squeezed, self.algorithms.controller.gripper())?;
+        self.cell.gripper.set_joint_targets(&q).map_err(at)
     }
 
     /// Grasp outcome by sensing (paper §IV-B): does perception find a cluster on either

@@ -53,7 +53,7 @@ impl Gripper for ScriptedGripper {
     }
     fn set_joint_targets(&mut self, targets: &GripperJoints) -> Result<(), DeviceError> {
         self.q = *targets;
-        note(&self.log, "gripper targets");
+        note(&self.log, format!("gripper targets q2={:.6}", targets[1]));
         Ok(())
     }
     fn safe_stop(&mut self) -> Result<(), DeviceError> {
@@ -202,6 +202,7 @@ fn pipeline(script: Script, log: &Log) -> Pipeline {
         closed_posture: closed,
         contact_stop_force_n: 8.0,
         sense_wait_s: 0.3,
+        tactile_closing: None,
         max_detect_frames: 4,
         reject_labels: vec![21, 22],
         use_both_sensors: false,
@@ -276,7 +277,7 @@ fn two_screws_or_a_plane_return_to_initial() {
         assert_eq!(record.outcome, Outcome::Rejected { label });
         assert_eq!(states(&record).last(), Some(&State::Classification));
         assert_eq!(next, Start::Initial);
-        assert_eq!(log.last().map(String::as_str), Some("gripper targets"), "released");
+        assert!(log.last().is_some_and(|e| e.starts_with("gripper targets")), "released: {log:?}");
     }
 }
 
@@ -312,4 +313,27 @@ fn a_device_error_mid_run_ends_in_the_safe_stop_with_intact_records() {
     assert_eq!(records[0].outcome, Outcome::Sorted { label: 5 });
     assert!(records[1].outcome.is_safe_stop());
     assert!(log.lock().unwrap().contains(&"gripper safe stop".to_string()));
+}
+
+#[test]
+fn tactile_closing_stops_at_the_first_sensed_contact_and_squeezes() {
+    let log = Log::default();
+    let nothing = Touch::Nothing;
+    let script = Script {
+        camera: vec![true],
+        right: vec![nothing, nothing, nothing, CENTRED],
+        labels: vec![5],
+        fail_on_move: None,
+    };
+    let mut p = pipeline(script, &log);
+    let closing = TactileClosing { step_m: 0.0005, ..TactileClosing::default() };
+    p.config.tactile_closing = Some(closing);
+    let (record, _) = p.run_attempt(0, Start::Initial);
+    assert_eq!(record.outcome, Outcome::Sorted { label: 5 });
+    let model = GripperModel::pinch().unwrap();
+    let q2 = |s: f64| format!("gripper targets q2={:.6}", model.facing_posture(s).unwrap()[1]);
+    let expected: Vec<String> = [0.040, 0.0395, 0.039, 0.0385, 0.0375].into_iter().map(q2).collect();
+    let entries = log.lock().unwrap().clone();
+    let start = entries.iter().position(|e| *e == expected[0]).expect("closing starts at 40 mm");
+    assert_eq!(entries[start..start + 5], expected[..], "three empty frames, contact at 38.5 mm, squeeze 1 mm");
 }

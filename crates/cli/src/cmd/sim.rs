@@ -43,6 +43,15 @@ struct GraspArgs {
     /// Skip the in-hand centring after a grasp.
     #[arg(long)]
     no_inhand: bool,
+    /// The descent into the pile stops once the gels push with this force, newtons.
+    #[arg(long)]
+    contact_stop_n: Option<f64>,
+    /// Fingertip centre separation the gripper closes to, millimetres.
+    #[arg(long)]
+    close_separation_mm: Option<f64>,
+    /// How far below the pile's highest point the tool point aims, millimetres.
+    #[arg(long)]
+    grasp_depth_mm: Option<f64>,
     /// Wrist camera position on the flange, metres: X,Y,Z.
     #[arg(long, value_delimiter = ',', allow_hyphen_values = true)]
     camera_xyz_m: Option<Vec<f64>>,
@@ -132,7 +141,19 @@ fn grasp(args: GraspArgs) -> anyhow::Result<()> {
     let mut world = SimWorld::new(config, calibration)
         .context("building the simulated cell (--camera-xyz-m / --camera-rpy-deg / --objects)")?;
     let settle_wall_s = started.elapsed().as_secs_f64();
-    let attempt = AttemptConfig { run_inhand: !args.no_inhand, ..AttemptConfig::default() };
+    let mut attempt = AttemptConfig { run_inhand: !args.no_inhand, ..AttemptConfig::default() };
+    if let Some(force) = args.contact_stop_n {
+        anyhow::ensure!(force.is_finite() && force > 0.0, "--contact-stop-n: expected a positive force, got {force}");
+        attempt.contact_stop_force_n = force;
+    }
+    if let Some(mm) = args.close_separation_mm {
+        anyhow::ensure!(mm.is_finite() && mm > 0.0, "--close-separation-mm: expected a positive distance, got {mm}");
+        attempt.close_separation_m = mm * 1e-3;
+    }
+    if let Some(mm) = args.grasp_depth_mm {
+        anyhow::ensure!(mm.is_finite(), "--grasp-depth-mm: expected a number, got {mm}");
+        attempt.grasp.grasp_depth_m = mm * 1e-3;
+    }
     let tools = AttemptTools::new(&world, &attempt)?;
     if let Some(dir) = &args.record {
         std::fs::create_dir_all(dir)
