@@ -29,8 +29,12 @@ enum Command {
     Bench(cmd::bench::Args),
     /// The in-hand orientation controller (paper §III-D) on the rolling-contact model.
     Control(cmd::control::Args),
+    /// The paper's sorting experiment (§IV-B) on the simulated cell, with a report.
+    Demo(cmd::demo::Args),
     /// The tactile dataset (paper §III-E.1): generate presses in simulation, check a dataset.
     Dataset(cmd::dataset::Args),
+    /// Copy a trained model with its weights stored in f16 (or f32).
+    Export(cmd::export::Args),
     /// Evaluate a trained classifier: accuracy per class, screws vs daily objects, confusion.
     Eval(cmd::eval::Args),
     /// Gripper kinematics: forward kinematics and the fingertip contact workspace.
@@ -57,7 +61,9 @@ fn main() -> std::process::ExitCode {
         Command::Classify(args) => cmd::classify::run(args),
         Command::Control(args) => cmd::control::run(args),
         Command::Dataset(args) => cmd::dataset::run(args),
+        Command::Demo(args) => cmd::demo::run(args),
         Command::Eval(args) => cmd::eval::run(args),
+        Command::Export(args) => cmd::export::run(args),
         Command::Gripper(args) => cmd::gripper::run(args),
         Command::Hw(args) => cmd::hw::run(args),
         Command::Objects(args) => cmd::objects::run(args),

@@ -47,14 +47,17 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             bar.set_message(format!("loss {loss:.4}"));
         }
         TrainEvent::Epoch(summary) => {
-            bar.println(format!(
-                "epoch {:>3}/{}: loss {:.4}, train accuracy {:.1} %, {:.0} s",
-                summary.epoch + 1,
-                config.epochs,
-                summary.mean_loss,
-                100.0 * summary.train_accuracy,
-                summary.seconds
-            ));
+            super::say(
+                &bar,
+                format!(
+                    "epoch {:>3}/{}: loss {:.4}, train accuracy {:.1} %, {:.0} s",
+                    summary.epoch + 1,
+                    config.epochs,
+                    summary.mean_loss,
+                    100.0 * summary.train_accuracy,
+                    summary.seconds
+                ),
+            );
         }
     })
     .with_context(|| format!("training on {} into {}", args.data.display(), args.out.display()))?;

@@ -1,0 +1,289 @@
+//! `pinch demo`: the paper's sorting experiment (§IV-B) end to end on the simulated cell — the
+//! pile in the bowl, the wrist camera, grasp, in-hand centring, classification with the shipped
+//! model, sorting into bins — through the same state machine that drives the real cell.
+//!
+//! Records go to `OUT/records.jsonl` as each attempt ends; `OUT/report.md` is written at the
+//! end (and rewritten by `--resume`). A resumed run rebuilds the pile from the seed, takes out
+//! the objects the finished attempts took out, and continues with the next attempt's own noise
+//! stream (sensor noise is keyed by attempt); the pile re-settles, so the resumed attempts are
+//! not bit-identical to an uninterrupted run, but two resumes of the same records are.
+
+use anyhow::{Context, ensure};
+use indicatif::{ProgressBar, ProgressStyle};
+use nalgebra::{Isometry3, Translation3};
+use pinch_classify::{Classifier, ModelFiles};
+use pinch_control::{BowlRegion, GraspConfig, InHandConfig, InHandController};
+use pinch_pipeline::{
+    Algorithms, AttemptRecord, BinLayout, Cell, FrameSink, Outcome, Pipeline, PipelineConfig, RecordWriter, RunHeader,
+    RunReport, Start, TactileClosing, report,
+};
+use pinch_sim::world::{PileSpec, SimCell, SimWorld, WorldConfig};
+use pinch_tactile::sensor::Calibration;
+use pinch_tactile::{Perceiver, PerceptionConfig};
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+#[derive(clap::Args)]
+pub struct Args {
+    /// Grasp attempts (225: the paper's experiment).
+    #[arg(long, default_value_t = 12)]
+    attempts: usize,
+    /// Seed of the pile and of every sensor's noise.
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// Output folder: records.jsonl, report.md, figures, sample frames.
+    #[arg(long, default_value = "out/demo")]
+    out: PathBuf,
+    /// Classifier weights (default: the shipped models/classifier.safetensors).
+    #[arg(long)]
+    model: Option<PathBuf>,
+    /// The pile, LABEL:COUNT,… (default: the paper's 3:50,6:50,8:50,1:100,5:100,7:100).
+    #[arg(long)]
+    objects: Option<String>,
+    /// Act on the right fingertip's classification only (the paper) instead of both fingertips'.
+    #[arg(long)]
+    one_sensor: bool,
+    /// Close the fingers straight to a 26 mm separation instead of stopping at the first
+    /// contact the right fingertip senses.
+    #[arg(long)]
+    position_closing: bool,
+    /// Continue the records in --out (same seed, pile, model and sensor setting).
+    #[arg(long)]
+    resume: bool,
+    /// Save the classification frames of this many first attempts for the report.
+    #[arg(long, default_value_t = 3)]
+    save_frames: usize,
+    /// Print the report as JSON on stdout.
+    #[arg(long)]
+    json: bool,
+}
+
+/// The shipped model: `models/` under the current folder, else the repository's.
+fn default_model() -> PathBuf {
+    let local = PathBuf::from("models/classifier.safetensors");
+    if local.exists() {
+        return local;
+    }
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../../models/classifier.safetensors")
+}
+
+/// Bins on a grid beside the bowl, one per label 1–22, the flange 0.25 m above the table.
+fn bins(world: &SimWorld) -> BinLayout {
+    let home = world.home_flange();
+    let centre = world.config().bowl.centre_xy_m;
+    let at = |x: f64, y: f64| Isometry3::from_parts(Translation3::new(x, y, 0.25), home.rotation);
+    let bins = (1..=22u8)
+        .map(|label| {
+            let (row, col) = (f64::from((label - 1) / 6), f64::from((label - 1) % 6));
+            (label, at(centre[0] + 0.15 + 0.06 * row, centre[1] - 0.15 + 0.06 * col))
+        })
+        .collect();
+    BinLayout { bins, default_bin: at(centre[0] + 0.40, centre[1]) }
+}
+
+fn pipeline_config(world: &SimWorld, use_both_sensors: bool, tactile_closing: bool) -> anyhow::Result<PipelineConfig> {
+    let model = world.gripper().model();
+    let bowl = &world.config().bowl;
+    Ok(PipelineConfig {
+        grasp: GraspConfig::default(),
+        bowl: BowlRegion { rim_centre_w: bowl.rim_centre_w(), rim_radius_m: 0.5 * bowl.rim_diameter_m },
+        flange_to_gripper: world.gripper().mount(),
+        open_posture: model.facing_posture(0.045)?,
+        closed_posture: model.facing_posture(0.026)?,
+        contact_stop_force_n: 8.0,
+        sense_wait_s: 0.3,
+        tactile_closing: if tactile_closing { Some(TactileClosing::default()) } else { None },
+        max_detect_frames: 5,
+        reject_labels: REJECT_LABELS.to_vec(),
+        use_both_sensors,
+        bins: bins(world),
+    })
+}
+
+fn check_writable(dir: &Path) -> anyhow::Result<()> {
+    std::fs::create_dir_all(dir).with_context(|| format!("--out {}: cannot create the folder", dir.display()))?;
+    let probe = dir.join(".pinch-write-test");
+    std::fs::write(&probe, b"").with_context(|| format!("--out {}: the folder is not writable", dir.display()))?;
+    std::fs::remove_file(&probe).ok();
+    Ok(())
+}
+
+/// Opens the record file: new, or resumed with its finished records.
+fn open_records(path: &Path, header: &RunHeader, resume: bool) -> anyhow::Result<(RecordWriter, Vec<AttemptRecord>)> {
+    if resume {
+        ensure!(path.exists(), "--resume: {} does not exist; start without --resume", path.display());
+        Ok(RecordWriter::resume(path, header)?)
+    } else {
+        Ok((RecordWriter::create(path, header)?, Vec::new()))
+    }
+}
+
+/// The object indices an attempt took out of the bowl (sorted or released outside it).
+fn left_bowl_indices(record: &AttemptRecord) -> Vec<usize> {
+    record
+        .backend
+        .get("left_bowl")
+        .and_then(|v| v.as_array())
+        .map(|a| a.iter().filter_map(|o| o.get("index")?.as_u64()).map(|i| i as usize).collect())
+        .unwrap_or_default()
+}
+
+/// The labels the machine releases instead of sorting: two objects (21), a plane or nothing (22).
+const REJECT_LABELS: [u8; 2] = [21, 22];
+
+pub fn run(args: Args) -> anyhow::Result<()> {
+    ensure!(args.attempts > 0, "--attempts must be at least 1");
+    let pile: PileSpec = match &args.objects {
+        Some(spec) => spec.parse().context("--objects")?,
+        None => PileSpec::paper(),
+    };
+    let model_path = args.model.clone().unwrap_or_else(default_model);
+    let calibration = Calibration::densetact_default();
+    let classifier = Classifier::load(&ModelFiles::new(&model_path), Some(&calibration))
+        .with_context(|| format!("--model {}", model_path.display()))?;
+    check_writable(&args.out)?;
+    let sensors = if args.one_sensor { "right" } else { "both" };
+    let header = RunHeader::new(format!(
+        "sim seed={} pile={pile} model-weights-fnv1a={} act-on={sensors} closing={}",
+        args.seed,
+        classifier.meta().weights_fnv1a,
+        if args.position_closing { "position" } else { "tactile" }
+    ));
+    let records_path = args.out.join("records.jsonl");
+    let (mut writer, mut records) = open_records(&records_path, &header, args.resume)?;
+    let started = Instant::now();
+    if records.len() < args.attempts {
+        let mut cell = DemoCell::build(&args, &pile, &calibration, &records, classifier)?;
+        cell.run(&args, &mut writer, &mut records)?;
+    } else {
+        eprintln!("{} already holds {} attempts: rewriting the report", records_path.display(), records.len());
+    }
+    let report = RunReport::new(&records, &REJECT_LABELS, !args.one_sensor);
+    let title = format!(
+        "Simulated cell, seed {}, pile {pile}, model `{}`, {} attempts; {:.0} s wall clock for this invocation.",
+        args.seed,
+        model_path.display(),
+        records.len(),
+        started.elapsed().as_secs_f64()
+    );
+    let path = report::write_report(&args.out, &report, &title, sample_frames(&records, &args.out))
+        .map_err(anyhow::Error::msg)?;
+    if args.json {
+        println!("{}", serde_json::to_string_pretty(&report)?);
+    } else {
+        print_summary(&report, &path);
+    }
+    Ok(())
+}
+
+/// The saved RGB frames, relative to the report's folder, with captions.
+fn sample_frames(records: &[AttemptRecord], out: &Path) -> Vec<(String, PathBuf)> {
+    records
+        .iter()
+        .flat_map(|r| {
+            r.frames.iter().filter(|p| p.to_string_lossy().ends_with("_rgb.png")).map(move |p| (r.attempt, p))
+        })
+        .filter_map(|(attempt, p)| {
+            let relative = p.strip_prefix(out).ok()?.to_path_buf();
+            Some((format!("attempt {attempt}: {}", p.file_name()?.to_string_lossy()), relative))
+        })
+        .collect()
+}
+
+/// The simulated cell and the state machine on it.
+struct DemoCell {
+    sim: SimCell,
+    pipeline: Pipeline,
+}
+
+impl DemoCell {
+    /// Drops the pile, takes out what the finished `records` took out, and wires the pipeline.
+    fn build(
+        args: &Args,
+        pile: &PileSpec,
+        calibration: &Calibration,
+        records: &[AttemptRecord],
+        classifier: Classifier,
+    ) -> anyhow::Result<Self> {
+        eprintln!("dropping the pile ({} objects) into the bowl…", pile.total());
+        let config = WorldConfig { seed: args.seed, pile: pile.clone(), ..WorldConfig::default() };
+        let mut world = SimWorld::new(config, calibration.clone()).context("building the simulated cell")?;
+        for index in records.iter().flat_map(left_bowl_indices) {
+            world.remove_object(index);
+        }
+        let config = pipeline_config(&world, !args.one_sensor, !args.position_closing)?;
+        let controller = InHandController::new(InHandConfig::default(), world.gripper().model().clone())?;
+        let sim = SimCell::new(world);
+        let cell = Cell {
+            arm: Box::new(sim.arm()),
+            gripper: Box::new(sim.gripper()),
+            camera: Box::new(sim.depth_camera()),
+            right_sensor: Box::new(sim.tactile(0)),
+            left_sensor: Box::new(sim.tactile(1)),
+            clock: Box::new(sim.clock()),
+            ground_truth: Some(Box::new(sim.ground_truth())),
+        };
+        let algorithms = Algorithms {
+            perceiver: Perceiver::new(calibration, PerceptionConfig::default())?,
+            controller,
+            classifier: Box::new(classifier),
+        };
+        let frames = FrameSink { dir: args.out.join("frames"), attempts: args.save_frames };
+        Ok(Self { sim, pipeline: Pipeline { cell, algorithms, config, frames: Some(frames) } })
+    }
+
+    /// Runs the attempts `records.len()..args.attempts`, appending each record as it ends.
+    fn run(&mut self, args: &Args, writer: &mut RecordWriter, records: &mut Vec<AttemptRecord>) -> anyhow::Result<()> {
+        let bar = ProgressBar::new(args.attempts as u64).with_position(records.len() as u64);
+        bar.set_style(ProgressStyle::with_template("attempt {pos}/{len} {bar:30} {msg}  {elapsed} (eta {eta})")?);
+        let mut start = records.last().map_or(Start::Initial, |r| Start::after(&r.outcome));
+        for attempt in records.len()..args.attempts {
+            let left_before = self.sim.world().left_bowl().len();
+            self.sim.world().set_capture_counter((attempt as u64) << 20);
+            let (mut record, next) = self.pipeline.run_attempt(attempt, start);
+            let left: Vec<_> = self.sim.world().left_bowl()[left_before..].to_vec();
+            record.backend.insert("left_bowl".into(), serde_json::to_value(left)?);
+            writer.append(&record)?;
+            records.push(record);
+            let last = records.last().expect("just pushed");
+            let r = RunReport::new(records, &REJECT_LABELS, !args.one_sensor);
+            let running = format!(
+                "success {:.0} % (right only) / {:.0} % (both)",
+                100.0 * r.right_only.success_rate,
+                100.0 * r.both.success_rate
+            );
+            if bar.is_hidden() {
+                eprintln!("attempt {attempt}: {:?}, held {:?}; {running}", last.outcome, last.ground_truth_labels);
+            }
+            bar.set_message(running);
+            bar.inc(1);
+            if let Outcome::SafeStop { reason } = &last.outcome {
+                super::say(&bar, format!("safe stop in attempt {attempt}: {reason}"));
+                break;
+            }
+            start = next;
+        }
+        bar.finish();
+        Ok(())
+    }
+}
+
+fn print_summary(report: &RunReport, path: &Path) {
+    println!(
+        "attempts {}: grasps sensed {}, failed grasps {}, lost in control {}, safe stops {}",
+        report.attempts, report.grasps_sensed, report.failed_grasps, report.lost_in_control, report.safe_stops
+    );
+    for s in [&report.right_only, &report.both] {
+        println!(
+            "{}: success {:.1} % ({} of {}), two objects or plane {}, misclassified {}",
+            s.name,
+            100.0 * s.success_rate,
+            s.successes,
+            report.attempts,
+            s.rejected,
+            s.misclassified
+        );
+    }
+    println!("paper: success 88 % (198 of 225), 12 failed grasps, 12 two screws or a plane");
+    println!("{:.2} s per attempt; report: {}", report.mean_attempt_wall_s, path.display());
+}

@@ -1,0 +1,126 @@
+//! `pinch demo`: the whole pipeline on the simulated cell with the shipped model, checked on its
+//! records (legal transitions, terminal states, outcomes against the simulator's truth), its
+//! resume, and its refusals of bad input before any motion.
+
+mod common;
+use common::*;
+use pinch_pipeline::{AttemptRecord, Outcome, State, read_records};
+use std::path::Path;
+
+const MODEL: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../../models/classifier.safetensors");
+const PILE: &str = "3:15,6:15,8:15,1:15,5:15,7:15";
+
+fn demo(out: &Path, extra: &[&str]) -> std::process::Output {
+    let out = out.to_str().unwrap();
+    let mut args = vec!["demo", "--objects", PILE, "--out", out, "--model", MODEL];
+    args.extend_from_slice(extra);
+    pinch(&args)
+}
+
+fn records(out: &Path) -> Vec<AttemptRecord> {
+    read_records(&out.join("records.jsonl")).unwrap().1
+}
+
+/// Labels of the objects an attempt let go over the bins (all bins lie 0.15 m or more beside the
+/// bowl's centre, along +x), and of those that left the bowl elsewhere (knocked over the rim).
+fn left_bowl_labels(record: &AttemptRecord) -> (Vec<u8>, Vec<u8>) {
+    let (mut binned, mut knocked) = (vec![], vec![]);
+    for object in record.backend["left_bowl"].as_array().unwrap() {
+        let label = object["label"].as_u64().unwrap() as u8;
+        let x = object["position_w"][0].as_f64().unwrap();
+        if x >= 0.12 { binned.push(label) } else { knocked.push(label) }
+    }
+    binned.sort_unstable();
+    (binned, knocked)
+}
+
+fn assert_follows_the_paper(record: &AttemptRecord) {
+    for pair in record.states.windows(2) {
+        assert!(pair[0].state.may_go_to(pair[1].state), "attempt {}: {:?}", record.attempt, record.states);
+    }
+    let last = record.states.last().unwrap().state;
+    let expected_last = match record.outcome {
+        Outcome::Sorted { .. } => State::Sort,
+        Outcome::GraspFailed => State::Grasp,
+        Outcome::Rejected { .. } => State::Classification,
+        Outcome::LostInControl => State::Control,
+        Outcome::ControlDidNotConverge => State::Classification,
+        Outcome::SafeStop { .. } => State::SafeStop,
+    };
+    assert_eq!(last, expected_last, "attempt {} ends in the state of its outcome", record.attempt);
+}
+
+/// What the simulator did matches the record: a sorted attempt let exactly the held objects go
+/// over the bins; any other outcome let nothing go there (what it held fell back into the bowl;
+/// a neighbour may have been knocked over the rim).
+fn assert_matches_ground_truth(record: &AttemptRecord) {
+    let mut held = record.ground_truth_labels.clone().unwrap_or_default();
+    held.sort_unstable();
+    let (binned, _knocked) = left_bowl_labels(record);
+    match record.outcome {
+        Outcome::Sorted { .. } => assert_eq!(binned, held, "attempt {}", record.attempt),
+        Outcome::SafeStop { ref reason } => panic!("attempt {} stopped: {reason}", record.attempt),
+        _ => assert!(binned.is_empty(), "attempt {}: {:?}", record.attempt, record.backend),
+    }
+    if let (Some(right), Some(both)) = (record.prediction_right_only, record.prediction_both) {
+        assert!((0.0..=1.0).contains(&right.confidence) && (0.0..=1.0).contains(&both.confidence));
+        assert!(record.prediction == Some(both), "the default acts on both fingertips");
+    }
+}
+
+#[test]
+fn a_short_run_records_legal_attempts_that_match_the_simulator_and_resumes() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = demo(dir.path(), &["--attempts", "2", "--seed", "0"]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    let first = records(dir.path());
+    assert_eq!(first.len(), 2);
+    first.iter().for_each(assert_follows_the_paper);
+    first.iter().for_each(assert_matches_ground_truth);
+    assert!(first.iter().any(|r| r.grasp_sensed == Some(true)), "two attempts on a full bowl grasp something");
+    let report = std::fs::read_to_string(dir.path().join("report.md")).unwrap();
+    assert!(report.contains("| attempts | 2 | 225 | 225 |"), "{report}");
+
+    let resumed = demo(dir.path(), &["--attempts", "3", "--seed", "0", "--resume"]);
+    assert!(resumed.status.success(), "{}", stderr(&resumed));
+    let all = records(dir.path());
+    assert_eq!(all.iter().map(|r| r.attempt).collect::<Vec<_>>(), vec![0, 1, 2]);
+    assert_eq!(&all[..2], &first[..], "resuming keeps the finished records as they were");
+    assert_follows_the_paper(&all[2]);
+    assert_matches_ground_truth(&all[2]);
+
+    let other = demo(dir.path(), &["--attempts", "4", "--seed", "5", "--resume"]);
+    assert!(!other.status.success());
+    assert!(stderr(&other).contains("different configuration"), "{}", stderr(&other));
+    assert_eq!(records(dir.path()).len(), 3, "a refused resume leaves the records alone");
+}
+
+#[test]
+fn bad_input_is_refused_before_any_motion() {
+    let dir = tempfile::tempdir().unwrap();
+    let missing = dir.path().join("none.safetensors");
+    let out = pinch(&["demo", "--model", missing.to_str().unwrap(), "--out", dir.path().to_str().unwrap()]);
+    assert!(!out.status.success());
+    assert!(stderr(&out).contains("--model") && stderr(&out).contains("none"), "{}", stderr(&out));
+
+    let wrong = dir.path().join("wrong.safetensors");
+    std::fs::copy(MODEL, &wrong).unwrap();
+    let meta = std::fs::read_to_string(Path::new(MODEL).with_extension("json")).unwrap();
+    let mut meta: serde_json::Value = serde_json::from_str(&meta).unwrap();
+    meta["net"]["num_classes"] = serde_json::json!(21);
+    std::fs::write(wrong.with_extension("json"), meta.to_string()).unwrap();
+    let out = pinch(&["demo", "--model", wrong.to_str().unwrap(), "--out", dir.path().to_str().unwrap()]);
+    assert!(!out.status.success());
+    assert!(stderr(&out).contains("wrong.json"), "{}", stderr(&out));
+
+    let file = dir.path().join("a-file");
+    std::fs::write(&file, b"").unwrap();
+    let out = demo(&file, &[]);
+    assert!(!out.status.success());
+    assert!(stderr(&out).contains("--out"), "{}", stderr(&out));
+
+    let out = demo(&dir.path().join("fresh"), &["--resume"]);
+    assert!(!out.status.success());
+    assert!(stderr(&out).contains("--resume"), "{}", stderr(&out));
+    assert!(!stderr(&out).contains("dropping the pile"), "refused before the pile was built");
+}
