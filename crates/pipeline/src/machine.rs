@@ -94,9 +94,11 @@ pub struct TactileClosing {
     pub squeeze_m: f64,
     /// When the right gel is already pressed (on the pile) at the start: count as contact only
     /// once it is this much deeper, metres. None: any cluster counts, so a gel pressed at the
-    /// start stops the closing there. Measured on the simulated pile (12-attempt runs, seed 1):
-    /// None held one object in 6 of 8 grasps and failed 2 when the descent had already pressed
-    /// the right gel; a 1 mm gain held clumps of 2–5 screws in 3 of 5.
+    /// start stops the closing there. Measured on the simulated pile: with None, 12 attempts
+    /// (seed 1, 0.5 mm steps) held one object in 6 of 8 grasps; 145 attempts of `pinch demo`
+    /// (seed 0) sensed 95 grasps, 43 of them holding several objects, and failed 50, mostly
+    /// where the descent had already pressed the right gel. A 1 mm gain held clumps of 2–5
+    /// screws in 3 of 5 attempts.
     pub contact_gain_m: Option<f64>,
 }
 
