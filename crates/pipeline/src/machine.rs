@@ -145,6 +145,12 @@ impl Start {
     }
 }
 
+#[derive(Clone, Copy)]
+enum Fingertip {
+    Right,
+    Left,
+}
+
 struct Step {
     next: State,
     reason: String,
@@ -382,8 +388,8 @@ impl Pipeline {
         loop {
             let q = posture(separation, self.algorithms.controller.gripper())?;
             self.cell.gripper.set_joint_targets(&q).map_err(at)?;
-            let frame = self.cell.right_sensor.capture().map_err(at)?;
-            let deepest = self.perceive(&frame, State::Grasp)?.largest().map(|c| c.deformation_depth_m);
+            let (_, perception) = self.sense(Fingertip::Right, State::Grasp)?;
+            let deepest = perception.largest().map(|c| c.deformation_depth_m);
             let start = *baseline.get_or_insert(deepest);
             let sensed = match (start, deepest, closing.contact_gain_m) {
                 (Some(before), Some(now), Some(gain)) => now >= before + gain,
@@ -404,25 +410,20 @@ impl Pipeline {
     /// Grasp outcome by sensing (paper §IV-B): does perception find a cluster on either
     /// fingertip (the right one only in single-sensor mode)?
     fn sense_any(&mut self) -> Result<bool, PipelineError> {
-        let (right, left) = self.capture_views(State::Grasp)?;
-        Ok(!right.1.clusters.is_empty() || left.is_some_and(|(_, p)| !p.clusters.is_empty()))
+        let right = !self.sense(Fingertip::Right, State::Grasp)?.1.clusters.is_empty();
+        let left = self.config.use_both_sensors && !self.sense(Fingertip::Left, State::Grasp)?.1.clusters.is_empty();
+        Ok(right || left)
     }
 
-    #[allow(clippy::type_complexity)] // (frame, perception) for the right and the optional left sensor
-    fn capture_views(
-        &mut self,
-        state: State,
-    ) -> Result<((TactileFrame, Perception), Option<(TactileFrame, Perception)>), PipelineError> {
-        let right = self.cell.right_sensor.capture().map_err(device(state))?;
-        let right_perception = self.perceive(&right, state)?;
-        let left = if self.config.use_both_sensors {
-            let frame = self.cell.left_sensor.capture().map_err(device(state))?;
-            let perception = self.perceive(&frame, state)?;
-            Some((frame, perception))
-        } else {
-            None
+    /// One frame of a fingertip sensor and its perception.
+    fn sense(&mut self, tip: Fingertip, state: State) -> Result<(TactileFrame, Perception), PipelineError> {
+        let sensor = match tip {
+            Fingertip::Right => &mut self.cell.right_sensor,
+            Fingertip::Left => &mut self.cell.left_sensor,
         };
-        Ok(((right, right_perception), left))
+        let frame = sensor.capture().map_err(device(state))?;
+        let perception = self.perceive(&frame, state)?;
+        Ok((frame, perception))
     }
 
     fn perceive(&self, frame: &TactileFrame, state: State) -> Result<Perception, PipelineError> {
@@ -441,8 +442,7 @@ impl Pipeline {
                 state: State::Control,
                 detail: format!("the gripper reported {} joints, expected 8", state.positions_rad.len()),
             })?;
-            let frame = self.cell.right_sensor.capture().map_err(at)?;
-            let perception = self.perceive(&frame, State::Control)?;
+            let (_, perception) = self.sense(Fingertip::Right, State::Control)?;
             let measurement = perception
                 .largest()
                 .map(|c| ContactMeasurement { p_obj_tip_m: c.contact_m, deformation_m: c.deformation_depth_m });
@@ -485,10 +485,8 @@ impl Pipeline {
     /// Classifies from the right fingertip alone (the paper) and from both (late fusion), and
     /// acts on the one the config names.
     fn classification(&mut self, scratch: &mut Scratch) -> Result<Step, PipelineError> {
-        let right = self.cell.right_sensor.capture().map_err(device(State::Classification))?;
-        let right_perception = self.perceive(&right, State::Classification)?;
-        let left = self.cell.left_sensor.capture().map_err(device(State::Classification))?;
-        let left_perception = self.perceive(&left, State::Classification)?;
+        let (right, right_perception) = self.sense(Fingertip::Right, State::Classification)?;
+        let (left, left_perception) = self.sense(Fingertip::Left, State::Classification)?;
         scratch.ground_truth = self.cell.ground_truth.as_mut().map(|g| g.held_labels()).or(scratch.ground_truth.take());
         self.save_frames(scratch, &[("right", &right), ("left", &left)])?;
         let right_view = TactileView { frame: &right, perception: &right_perception };

@@ -792,6 +792,12 @@ impl SimWorld {
         }
     }
 
+    /// Moves the flange to `target`, stepping until it is there; false if not within `timeout_s`.
+    pub fn move_flange_to(&mut self, target: &Pose, timeout_s: f64) -> bool {
+        self.gripper.move_flange_to(*target);
+        self.run_until_gripper_settled(timeout_s)
+    }
+
     /// Moves the flange towards `target` and stops once the gels push on something with
     /// `stop_force_n` in total; `None` if neither happened within `timeout_s`.
     pub fn move_flange_until_contact(

@@ -127,8 +127,7 @@ impl AttemptTools {
 }
 
 fn move_flange(world: &mut SimWorld, target: &pinch_core::Pose, config: &AttemptConfig) -> Result<(), String> {
-    world.gripper_mut().move_flange_to(*target);
-    if world.run_until_gripper_settled(config.motion_timeout_s) {
+    if world.move_flange_to(target, config.motion_timeout_s) {
         Ok(())
     } else {
         Err(format!("the flange did not reach its target within {} s", config.motion_timeout_s))

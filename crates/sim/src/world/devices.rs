@@ -74,9 +74,7 @@ impl Arm for SimArm {
 
     fn move_flange_to(&mut self, target: &Pose) -> Result<(), DeviceError> {
         check_finite(target)?;
-        let mut world = self.cell.world();
-        world.gripper_mut().move_flange_to(*target);
-        if world.run_until_gripper_settled(self.timeout_s) {
+        if self.cell.world().move_flange_to(target, self.timeout_s) {
             Ok(())
         } else {
             Err(DeviceError::Timeout {
