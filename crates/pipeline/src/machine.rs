@@ -9,7 +9,7 @@
 use crate::classifier::{ObjectClassifier, Prediction, TactileView};
 use crate::record::{AttemptRecord, StateVisit};
 use crate::{Outcome, State};
-use nalgebra::Isometry3;
+use nalgebra::{Isometry3, Point3, Vector3};
 use pinch_control::grasp::{ApproachStage, ApproachStep, GraspError};
 use pinch_control::{
     BowlRegion, ContactMeasurement, ControlError, GraspConfig, InHandController, approach_waypoints, plan_grasp,
@@ -92,14 +92,23 @@ pub struct TactileClosing {
     pub min_separation_m: f64,
     pub step_m: f64,
     pub squeeze_m: f64,
-    /// When the right gel is already pressed (on the pile) at the start: count as contact only
-    /// once it is this much deeper, metres. None: any cluster counts, so a gel pressed at the
-    /// start stops the closing there. Measured on the simulated pile: with None, 12 attempts
-    /// (seed 1, 0.5 mm steps) held one object in 6 of 8 grasps; 145 attempts of `pinch demo`
-    /// (seed 0) sensed 95 grasps, 43 of them holding several objects, and failed 50, mostly
-    /// where the descent had already pressed the right gel. A 1 mm gain held clumps of 2–5
-    /// screws in 3 of 5 attempts.
-    pub contact_gain_m: Option<f64>,
+    /// Only a cluster whose contact estimate lies within this angle of the gel's apex (+z of
+    /// the fingertip frame, towards the other fingertip) counts as contact; None: any cluster.
+    /// With the fingers pointing down, the descent presses the pile into the gels' undersides,
+    /// 60–90° off the apex, while an object pinched between the fingertips is first touched
+    /// within asin(lens radius / gel radius) ≈ 33° of it (an 8.4 mm lens at 26 mm separation,
+    /// 15.5 mm gels). With None, any cluster stopped the closing: 145 attempts of `pinch demo`
+    /// (seed 0) failed 50 grasps, mostly where the descent had already pressed the right gel.
+    /// (Counting a cluster only once it had deepened by 1 mm held clumps of 2–5 screws in 3 of
+    /// 5 attempts.)
+    pub pinch_cone_rad: Option<f64>,
+}
+
+impl TactileClosing {
+    /// Whether a contact at `contact_m` (fingertip frame) is inside the pinch cone.
+    pub fn counts_as_pinch(&self, contact_m: &Point3<f64>) -> bool {
+        self.pinch_cone_rad.is_none_or(|cone| contact_m.coords.angle(&Vector3::z()) <= cone)
+    }
 }
 
 impl Default for TactileClosing {
@@ -109,7 +118,7 @@ impl Default for TactileClosing {
             min_separation_m: 0.026,
             step_m: 0.001,
             squeeze_m: 0.001,
-            contact_gain_m: None,
+            pinch_cone_rad: Some(45f64.to_radians()),
         }
     }
 }
@@ -373,8 +382,7 @@ impl Pipeline {
     }
 
     /// See [`TactileClosing`]. Each right-sensor capture lets the fingers move for one frame.
-    /// Contact is a cluster on the right fingertip (see `contact_gain_m` for a gel that the
-    /// descent already pressed).
+    /// Contact is a cluster on the right fingertip inside the pinch cone.
     fn close_until_sensed(&mut self, closing: &TactileClosing) -> Result<(), PipelineError> {
         let at = device(State::Grasp);
         let posture = |s: f64, model: &pinch_kinematics::GripperModel| {
@@ -384,18 +392,11 @@ impl Pipeline {
             })
         };
         let mut separation = closing.start_separation_m;
-        let mut baseline: Option<Option<f64>> = None;
         loop {
             let q = posture(separation, self.algorithms.controller.gripper())?;
             self.cell.gripper.set_joint_targets(&q).map_err(at)?;
             let (_, perception) = self.sense(Fingertip::Right, State::Grasp)?;
-            let deepest = perception.largest().map(|c| c.deformation_depth_m);
-            let start = *baseline.get_or_insert(deepest);
-            let sensed = match (start, deepest, closing.contact_gain_m) {
-                (Some(before), Some(now), Some(gain)) => now >= before + gain,
-                (_, Some(_), _) => true,
-                (_, None, _) => false,
-            };
+            let sensed = perception.clusters.iter().any(|c| closing.counts_as_pinch(&c.contact_m));
             if sensed || separation <= closing.min_separation_m {
                 break;
             }

@@ -337,3 +337,22 @@ fn tactile_closing_stops_at_the_first_sensed_contact_and_squeezes() {
     let start = entries.iter().position(|e| *e == expected[0]).expect("closing starts at 40 mm");
     assert_eq!(entries[start..start + 5], expected[..], "three empty frames, contact at 38.5 mm, squeeze 1 mm");
 }
+
+#[test]
+fn tactile_closing_ignores_the_pile_pressed_into_the_gels_underside() {
+    let log = Log::default();
+    let under = Touch::Dent { offset_rad: 70f64.to_radians() };
+    let pinched = Touch::Dent { offset_rad: 20f64.to_radians() };
+    let script =
+        Script { camera: vec![true], right: vec![under, under, pinched, CENTRED], labels: vec![5], fail_on_move: None };
+    let mut p = pipeline(script, &log);
+    p.config.tactile_closing = Some(TactileClosing::default());
+    let (record, _) = p.run_attempt(0, Start::Initial);
+    assert_eq!(record.outcome, Outcome::Sorted { label: 5 });
+    let model = GripperModel::pinch().unwrap();
+    let q2 = |s: f64| format!("gripper targets q2={:.6}", model.facing_posture(s).unwrap()[1]);
+    let expected: Vec<String> = [0.040, 0.039, 0.038, 0.037].into_iter().map(q2).collect();
+    let entries = log.lock().unwrap().clone();
+    let start = entries.iter().position(|e| *e == expected[0]).expect("closing starts at 40 mm");
+    assert_eq!(entries[start..start + 4], expected[..], "two frames pressed from below, pinch at 38 mm, squeeze 1 mm");
+}

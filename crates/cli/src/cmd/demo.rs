@@ -81,6 +81,17 @@ fn bins(world: &SimWorld) -> BinLayout {
     BinLayout { bins, default_bin: at(centre[0] + 0.40, centre[1]) }
 }
 
+/// The closing in the run header, with the parameters a resume must not change.
+fn closing_name(position_closing: bool) -> String {
+    if position_closing {
+        return "position".into();
+    }
+    match TactileClosing::default().pinch_cone_rad {
+        Some(cone) => format!("tactile-cone{:.0}", cone.to_degrees()),
+        None => "tactile".into(),
+    }
+}
+
 fn pipeline_config(world: &SimWorld, use_both_sensors: bool, tactile_closing: bool) -> anyhow::Result<PipelineConfig> {
     let model = world.gripper().model();
     let bowl = &world.config().bowl;
@@ -147,7 +158,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         "sim seed={} pile={pile} model-weights-fnv1a={} act-on={sensors} closing={}",
         args.seed,
         classifier.meta().weights_fnv1a,
-        if args.position_closing { "position" } else { "tactile" }
+        closing_name(args.position_closing)
     ));
     let records_path = args.out.join("records.jsonl");
     let (mut writer, mut records) = open_records(&records_path, &header, args.resume)?;
