@@ -606,7 +606,12 @@ impl TactileRenderer {
             let positive = self.press_axis_overlap(hits, deepest);
             let peak = gel::square_max_filter(&positive, hits.rect.width(), window);
             let contact: Vec<bool> = positive.iter().zip(&peak).map(|(&o, &p)| o > HIT_EPS_M && o >= 0.5 * p).collect();
-            let area = contact.iter().filter(|&&c| c).count() as f64 * pitch * pitch;
+            let touching = contact.iter().filter(|&&c| c).count();
+            if touching == 0 {
+                // Overlaps of at most HIT_EPS_M: the body grazes the gel without pressing it.
+                continue;
+            }
+            let area = touching as f64 * pitch * pitch;
             let rw = hits.rect.width();
             let mut touched = Rect { u0: usize::MAX, v0: usize::MAX, u1: 0, v1: 0 };
             for (j, _) in contact.iter().enumerate().filter(|(_, c)| **c) {
@@ -1005,6 +1010,19 @@ mod tests {
         let centre = out.rgb.pixel(320, 320);
         assert!(centre.iter().all(|&c| c > 180), "{centre:?}");
         assert_eq!(out.rgb.pixel(0, 0), [0, 0, 0]);
+    }
+
+    #[test]
+    fn a_body_grazing_the_gel_leaves_it_undeformed() {
+        // Overlaps below the tracing tolerance give no contact pixel; this once panicked.
+        let calib = Calibration::densetact_default();
+        let opts = RenderOptions { depth_noise_m: 0.0, ..Default::default() };
+        for depth_m in [0.0, 2e-7, 8e-7] {
+            let out = render_sphere(&calib, 0.004, depth_m, &opts).unwrap();
+            assert!(same_depth(&out.depth, &calib.reference_depth()), "depth {depth_m}");
+        }
+        let pressed = render_sphere(&calib, 0.004, 5e-6, &opts).unwrap();
+        assert!(!same_depth(&pressed.depth, &calib.reference_depth()));
     }
 
     #[test]
