@@ -358,13 +358,14 @@ impl Pipeline {
         let steps = self.approach(scratch)?;
         let grasp_pose = Self::waypoint(&steps, ApproachStage::Grasp, State::Grasp)?;
         self.cell.arm.move_flange_until_contact(&grasp_pose, self.config.contact_stop_force_n).map_err(at)?;
-        match self.config.tactile_closing {
+        let closed_at = match self.config.tactile_closing {
             Some(closing) => self.close_until_sensed(&closing)?,
             None => {
                 let closed = self.config.closed_posture;
                 self.cell.gripper.set_joint_targets(&closed).map_err(at)?;
+                String::new()
             }
-        }
+        };
         self.cell.clock.wait(self.config.grasp.hold_s).map_err(at)?;
         self.move_to_stage(&steps, ApproachStage::Lift, State::Grasp)?;
         self.cell.clock.wait(self.config.sense_wait_s).map_err(at)?;
@@ -372,18 +373,19 @@ impl Pipeline {
         scratch.grasp_sensed = Some(sensed);
         scratch.ground_truth = self.cell.ground_truth.as_mut().map(|g| g.held_labels());
         if sensed {
-            go(State::Control, "the fingertips sense an object")
+            go(State::Control, format!("the fingertips sense an object{closed_at}"))
         } else {
             let open = self.config.open_posture;
             self.cell.gripper.set_joint_targets(&open).map_err(at)?;
             scratch.outcome = Some(Outcome::GraspFailed);
-            go(State::Detect, "the fingertips sense nothing after the lift")
+            go(State::Detect, format!("the fingertips sense nothing after the lift{closed_at}"))
         }
     }
 
     /// See [`TactileClosing`]. Each right-sensor capture lets the fingers move for one frame.
-    /// Contact is a cluster on the right fingertip inside the pinch cone.
-    fn close_until_sensed(&mut self, closing: &TactileClosing) -> Result<(), PipelineError> {
+    /// Contact is a cluster on the right fingertip inside the pinch cone. Returns where the
+    /// closing stopped, for the grasp's exit reason.
+    fn close_until_sensed(&mut self, closing: &TactileClosing) -> Result<String, PipelineError> {
         let at = device(State::Grasp);
         let posture = |s: f64, model: &pinch_kinematics::GripperModel| {
             model.facing_posture(s).map_err(|e| PipelineError::Algorithm {
@@ -392,20 +394,26 @@ impl Pipeline {
             })
         };
         let mut separation = closing.start_separation_m;
-        loop {
+        let contact = loop {
             let q = posture(separation, self.algorithms.controller.gripper())?;
             self.cell.gripper.set_joint_targets(&q).map_err(at)?;
             let (_, perception) = self.sense(Fingertip::Right, State::Grasp)?;
             let sensed = perception.clusters.iter().any(|c| closing.counts_as_pinch(&c.contact_m));
             if sensed || separation <= closing.min_separation_m {
-                break;
+                break sensed;
             }
             separation = (separation - closing.step_m).max(closing.min_separation_m);
-        }
+        };
         let squeezed = (separation - closing.squeeze_m).max(closing.min_separation_m);
         tracing::debug!(contact_at_m = separation, squeezed_to_m = squeezed, "tactile closing");
         let q = posture(squeezed, self.algorithms.controller.gripper())?;
-        self.cell.gripper.set_joint_targets(&q).map_err(at)
+        self.cell.gripper.set_joint_targets(&q).map_err(at)?;
+        let mm = |m: f64| m * 1e3;
+        Ok(if contact {
+            format!(" (pinch contact at {:.1} mm, squeezed to {:.1} mm)", mm(separation), mm(squeezed))
+        } else {
+            format!(" (no pinch contact down to {:.1} mm)", mm(squeezed))
+        })
     }
 
     /// Grasp outcome by sensing (paper §IV-B): does perception find a cluster on either
