@@ -54,6 +54,10 @@ pub struct TrainConfig {
     /// (see `ClassifierNet::load_torchvision_trunk`); none: from scratch.
     #[serde(default)]
     pub torchvision_weights: Option<std::path::PathBuf>,
+    /// Fine-tune: start from this pinch model (its weights and channel statistics) instead of
+    /// a fresh network. Its input shape and crop must equal this config's.
+    #[serde(default)]
+    pub init_model: Option<std::path::PathBuf>,
     /// Seed of the split, initialisation order, shuffling and augmentation.
     pub seed: u64,
     /// Stop after this many optimiser steps in total (None: run all epochs). For tests and
@@ -92,6 +96,7 @@ impl TrainConfig {
             augment_half_turn: false,
             freeze_stages_1_to_3: false,
             torchvision_weights: None,
+            init_model: None,
             seed: 0,
             max_steps: None,
         }

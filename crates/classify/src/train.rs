@@ -7,8 +7,8 @@
 //! without training samples gets 1, which no target ever selects (burn requires positive weights).
 
 use crate::checkpoint::{
-    EpochSummary, MODEL_FORMAT, ModelError, ModelFiles, ModelMeta, TrainProgress, load_checkpoint, read_meta,
-    save_checkpoint, save_model,
+    EpochSummary, MODEL_FORMAT, ModelError, ModelFiles, ModelMeta, TrainProgress, load_checkpoint, load_model,
+    read_meta, save_checkpoint, save_model,
 };
 use crate::config::{ConfigError, TrainConfig};
 use crate::data::{DataError, Dataset, FrameRef, Split};
@@ -129,6 +129,28 @@ fn check_resumable(stored: &TrainConfig, given: &TrainConfig, origin: &Path) -> 
     Ok(())
 }
 
+/// The model a fine-tuning run starts from, checked against the config's input.
+fn initial_model(path: &Path, config: &TrainConfig, device: &Device) -> Result<(ClassifierNet, ModelMeta), TrainError> {
+    let files = ModelFiles::new(path);
+    let (net, meta) = load_model(&files, device)?;
+    let expected = [CHANNELS, config.output_px, config.output_px];
+    if meta.input_shape != expected || meta.crop != config.crop() || meta.net != NetConfig::default() {
+        return Err(TrainError::Config(ConfigError::Invalid {
+            origin: files.meta().display().to_string(),
+            field: "init_model",
+            problem: format!(
+                "takes input {:?} from {:?} crops with {} classes; the config needs {expected:?} from {:?} with {}",
+                meta.input_shape,
+                meta.crop,
+                meta.net.num_classes,
+                config.crop(),
+                NetConfig::default().num_classes
+            ),
+        }));
+    }
+    Ok((net, meta))
+}
+
 /// Trains a model on `data_dir` into `files` (or continues the one there with `resume`).
 pub fn train(
     data_dir: &Path,
@@ -174,14 +196,25 @@ pub fn train(
             })
         })
         .collect::<Result<Vec<_>, _>>()?;
+    let device = Device::flex().autodiff();
+    device.seed(config.seed);
+    let init = match (&config.init_model, &previous) {
+        (Some(path), None) => Some(initial_model(path, config, &device)?),
+        _ => None,
+    };
     let mut inputs = load_samples(&dataset, &frames, config, &mut observer)?;
-    let stats = previous.as_ref().map_or_else(|| ChannelStats::measure(&inputs), |m| m.stats);
+    let stats = match (&previous, &init) {
+        (Some(meta), _) => meta.stats,
+        (None, Some((_, meta))) => meta.stats,
+        (None, None) => ChannelStats::measure(&inputs),
+    };
     inputs.iter_mut().for_each(|t| stats.apply(t));
     let samples = Samples { inputs, classes, side: config.output_px };
 
-    let device = Device::flex().autodiff();
-    device.seed(config.seed);
-    let mut net = ClassifierNet::new(&net_config, &device);
+    let mut net = match init {
+        Some((net, _)) => net,
+        None => ClassifierNet::new(&net_config, &device),
+    };
     if let (Some(path), None) = (&config.torchvision_weights, &previous) {
         net.load_torchvision_trunk(path).map_err(TrainError::Weights)?;
     }

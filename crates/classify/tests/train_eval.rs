@@ -157,6 +157,28 @@ fn training_never_reads_frames_of_held_out_presses() {
 }
 
 #[test]
+fn fine_tuning_starts_from_the_given_model() {
+    let t = trained();
+    let dir = tempfile::tempdir().unwrap();
+    let files = ModelFiles::new(dir.path().join("tuned.safetensors"));
+    // A learning rate too small to move the weights: the first epoch scores the initial model.
+    let config =
+        TrainConfig { epochs: 1, learning_rate: 1e-9, init_model: Some(t.files.weights.clone()), ..tiny_config() };
+    let report = train(dataset(), &files, &config, false, |_| {}).unwrap();
+    let tuned_first = report.progress.history[0].mean_loss;
+    let (fresh_first, trained_last) = (t.losses[0], *t.losses.last().unwrap());
+    assert!(
+        tuned_first < 0.5 * (fresh_first + trained_last),
+        "{tuned_first} vs fresh {fresh_first}, trained {trained_last}"
+    );
+    assert_eq!(read_meta(&files).unwrap().stats, read_meta(&t.files).unwrap().stats);
+    // A model of another input size cannot be the start.
+    let other = TrainConfig { output_px: 64, ..config };
+    let err = train(dataset(), &files, &other, false, |_| {}).unwrap_err().to_string();
+    assert!(err.contains("tiny.json") && err.contains("init_model"), "{err}");
+}
+
+#[test]
 fn resume_continues_from_the_checkpoint() {
     let dir = tempfile::tempdir().unwrap();
     let files = ModelFiles::new(dir.path().join("r.safetensors"));

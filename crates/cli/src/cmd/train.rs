@@ -21,10 +21,17 @@ pub struct Args {
     /// Continue the run saved at --out (same config; epochs may be raised).
     #[arg(long)]
     resume: bool,
+    /// Fine-tune: start from this model (weights and channel statistics) instead of a fresh
+    /// network, e.g. the shipped models/classifier.safetensors on recorded in-hand frames.
+    #[arg(long)]
+    init: Option<PathBuf>,
 }
 
 pub fn run(args: Args) -> anyhow::Result<()> {
-    let config = TrainConfig::named_or_file(&args.config).with_context(|| format!("--config {}", args.config))?;
+    let mut config = TrainConfig::named_or_file(&args.config).with_context(|| format!("--config {}", args.config))?;
+    if let Some(init) = &args.init {
+        config.init_model = Some(init.clone());
+    }
     let files = ModelFiles::new(&args.out);
     let bar = ProgressBar::new(0);
     let style = |template: &str| ProgressStyle::with_template(template).expect("valid template");
