@@ -4,6 +4,7 @@
 
 mod common;
 use common::*;
+use pinch_pipeline::harvest::class_of_held;
 use pinch_pipeline::{AttemptRecord, Outcome, State, read_records};
 use std::path::Path;
 
@@ -93,6 +94,24 @@ fn a_short_run_records_legal_attempts_that_match_the_simulator_and_resumes() {
     assert!(!other.status.success());
     assert!(stderr(&other).contains("different configuration"), "{}", stderr(&other));
     assert_eq!(records(dir.path()).len(), 3, "a refused resume leaves the records alone");
+
+    // The saved classification frames become an in-hand dataset labelled by the ground truth.
+    let inhand = dir.path().join("inhand");
+    let harvest =
+        pinch(&["dataset", "from-run", "--run", dir.path().to_str().unwrap(), "--out", inhand.to_str().unwrap()]);
+    let classified: Vec<&AttemptRecord> = all.iter().filter(|r| !r.frames.is_empty()).collect();
+    if classified.is_empty() {
+        assert!(stderr(&harvest).contains("--save-frames"), "{}", stderr(&harvest));
+    } else {
+        assert!(harvest.status.success(), "{}", stderr(&harvest));
+        let manifest = pinch_core::dataset::DatasetLayout::new(&inhand).read_manifest().unwrap();
+        let got: Vec<(String, u8)> = manifest.presses.iter().map(|p| (p.id.clone(), p.label)).collect();
+        let want: Vec<(String, u8)> = classified
+            .iter()
+            .map(|r| (format!("attempt{:04}", r.attempt), class_of_held(r.ground_truth_labels.as_deref().unwrap())))
+            .collect();
+        assert_eq!(got, want);
+    }
 }
 
 #[test]

@@ -8,6 +8,7 @@
 //! [`AttemptRecord`] in a JSON Lines file ([`record`]).
 
 pub mod classifier;
+pub mod harvest;
 pub mod machine;
 pub mod record;
 pub mod report;

@@ -2,7 +2,7 @@
 
 use anyhow::Context;
 use pinch_classify::{Classifier, ModelFiles, label_name};
-use pinch_tactile::sensor::{Calibration, read_depth_png_um, read_rgb_png};
+use pinch_tactile::sensor::{read_depth_png_um, read_rgb_png};
 use std::path::PathBuf;
 
 #[derive(clap::Args)]
@@ -25,10 +25,7 @@ pub struct Args {
 }
 
 pub fn run(args: Args) -> anyhow::Result<()> {
-    let calib = match &args.calib {
-        Some(path) => Calibration::from_path(path).with_context(|| format!("--calib {}", path.display()))?,
-        None => Calibration::densetact_default(),
-    };
+    let calib = super::calibration_or_default(args.calib.as_deref(), "--calib")?;
     let rgb = read_rgb_png(&args.rgb).context("--rgb")?;
     let depth = read_depth_png_um(&args.depth).context("--depth")?;
     calib.check_size(depth.width(), depth.height(), &args.depth.display().to_string()).context("--depth")?;

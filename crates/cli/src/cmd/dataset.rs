@@ -3,8 +3,9 @@
 use anyhow::Context;
 use indicatif::{ProgressBar, ProgressStyle};
 use pinch_core::dataset::{DatasetLayout, counts_per_label};
+use pinch_pipeline::harvest::harvest_run;
 use pinch_sim::dataset::{DatasetSpec, generate};
-use pinch_tactile::sensor::{Calibration, read_depth_png_um, read_rgb_png};
+use pinch_tactile::sensor::{read_depth_png_um, read_rgb_png};
 use std::path::{Path, PathBuf};
 
 #[derive(clap::Args)]
@@ -34,15 +35,31 @@ enum DatasetCommand {
     },
     /// Count presses and frames per class, and check that every file is there and decodes.
     Stats { dir: PathBuf },
+    /// Turn a run's saved classification frames (`pinch demo --save-frames N`) into a new
+    /// dataset labelled by what the simulator says was held: in-hand data for fine-tuning
+    /// (`pinch train --init`).
+    FromRun {
+        /// The run folder (holding records.jsonl).
+        #[arg(long)]
+        run: PathBuf,
+        #[arg(long)]
+        out: PathBuf,
+        /// Only attempts in this range, e.g. `0..40`.
+        #[arg(long, value_parser = parse_range)]
+        attempts: Option<std::ops::Range<usize>>,
+        /// Press ids are PREFIX0000, PREFIX0001, … by attempt.
+        #[arg(long, default_value = "attempt")]
+        prefix: String,
+        /// Sensor calibration the frames were taken with (default: the shipped one).
+        #[arg(long)]
+        calib: Option<PathBuf>,
+    },
 }
 
 pub fn run(args: Args) -> anyhow::Result<()> {
     match args.command {
         DatasetCommand::Generate { out, presses_per_class, frames_per_press, seed, calib, labels } => {
-            let calibration = match &calib {
-                Some(path) => Calibration::from_path(path).with_context(|| format!("--calib {}", path.display()))?,
-                None => Calibration::densetact_default(),
-            };
+            let calibration = super::calibration_or_default(calib.as_deref(), "--calib")?;
             let mut spec = DatasetSpec { presses_per_class, frames_per_press, seed, ..DatasetSpec::default() };
             if let Some(labels) = labels {
                 spec.labels = labels;
@@ -62,7 +79,31 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             Ok(())
         }
         DatasetCommand::Stats { dir } => stats(&dir),
+        DatasetCommand::FromRun { run, out, attempts, prefix, calib } => {
+            let calibration = super::calibration_or_default(calib.as_deref(), "--calib")?;
+            let summary = harvest_run(&run.join("records.jsonl"), &out, &calibration, attempts, &prefix)
+                .with_context(|| format!("--run {} --out {}", run.display(), out.display()))?;
+            let written: usize = summary.presses_per_label.values().sum();
+            println!(
+                "{written} presses in {} (per label {:?}); skipped {} attempts without saved frames, {} without ground truth",
+                out.display(),
+                summary.presses_per_label,
+                summary.without_frames,
+                summary.without_ground_truth
+            );
+            Ok(())
+        }
     }
+}
+
+fn parse_range(text: &str) -> Result<std::ops::Range<usize>, String> {
+    let (a, b) = text.split_once("..").ok_or_else(|| format!("`{text}`: expected START..END, e.g. 0..40"))?;
+    let number = |s: &str| s.trim().parse::<usize>().map_err(|e| format!("`{text}`: {s:?} is not a count: {e}"));
+    let (start, end) = (number(a)?, number(b)?);
+    if start >= end {
+        return Err(format!("`{text}`: the range is empty"));
+    }
+    Ok(start..end)
 }
 
 fn stats(dir: &Path) -> anyhow::Result<()> {

@@ -15,6 +15,20 @@ pub mod render;
 pub mod sim;
 pub mod train;
 
+/// The calibration at `path` (named by `flag` in the error), or the shipped DenseTact one.
+pub fn calibration_or_default(
+    path: Option<&std::path::Path>,
+    flag: &str,
+) -> anyhow::Result<pinch_tactile::sensor::Calibration> {
+    use anyhow::Context;
+    match path {
+        Some(path) => {
+            pinch_tactile::sensor::Calibration::from_path(path).with_context(|| format!("{flag} {}", path.display()))
+        }
+        None => Ok(pinch_tactile::sensor::Calibration::densetact_default()),
+    }
+}
+
 /// Prints a line above a progress bar, or on stderr when the bar is hidden (not a terminal),
 /// so logs of non-interactive runs keep it.
 pub fn say(bar: &indicatif::ProgressBar, line: String) {

@@ -86,10 +86,7 @@ enum Input {
 }
 
 pub fn run(args: Args) -> anyhow::Result<()> {
-    let calib = match &args.calib {
-        Some(path) => Calibration::from_path(path).with_context(|| format!("--calib {}", path.display()))?,
-        None => Calibration::densetact_default(),
-    };
+    let calib = super::calibration_or_default(args.calib.as_deref(), "--calib")?;
     let mut config = match &args.config {
         Some(path) => PerceptionConfig::from_path(path).with_context(|| format!("--config {}", path.display()))?,
         None => PerceptionConfig::default(),

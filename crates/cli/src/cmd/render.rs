@@ -81,10 +81,7 @@ fn pose_json(p: &Isometry3<f64>) -> serde_json::Value {
 }
 
 pub fn run(args: Args) -> anyhow::Result<()> {
-    let calib = match &args.calib {
-        Some(path) => Calibration::from_path(path).context("--calib")?,
-        None => Calibration::densetact_default(),
-    };
+    let calib = super::calibration_or_default(args.calib.as_deref(), "--calib")?;
     ensure!(
         args.noise_dn.is_finite() && args.noise_dn >= 0.0,
         "--noise-dn {}: expected a standard deviation ≥ 0",

@@ -6,7 +6,6 @@ use nalgebra::{Isometry3, Translation3, UnitQuaternion};
 use pinch_sim::world::{
     AttemptConfig, AttemptOutcome, AttemptTools, PileSpec, SettleReport, SimWorld, WorldConfig, run_attempt,
 };
-use pinch_tactile::sensor::Calibration;
 use serde::Serialize;
 use std::collections::BTreeMap;
 use std::path::PathBuf;
@@ -131,10 +130,7 @@ fn grasp(args: GraspArgs) -> anyhow::Result<()> {
         Some(spec) => spec.parse().context("--objects")?,
         None => PileSpec::paper(),
     };
-    let calibration = match &args.calibration {
-        Some(path) => Calibration::from_path(path).with_context(|| format!("--calibration {}", path.display()))?,
-        None => Calibration::densetact_default(),
-    };
+    let calibration = super::calibration_or_default(args.calibration.as_deref(), "--calibration")?;
     let mut config = WorldConfig { seed: args.seed, pile: pile.clone(), ..WorldConfig::default() };
     config.camera.mount = camera_mount(args.camera_xyz_m.as_ref(), args.camera_rpy_deg.as_ref(), &config.camera.mount)?;
     let started = Instant::now();
