@@ -164,6 +164,12 @@ impl TrainConfig {
         if !(self.holdout_fraction > 0.0 && self.holdout_fraction < 1.0) {
             return invalid("holdout_fraction", "must lie strictly between 0 and 1");
         }
+        if self.init_model.is_some() && self.torchvision_weights.is_some() {
+            return invalid(
+                "init_model and torchvision_weights",
+                "exclude each other: the torchvision trunk would overwrite the fine-tuned one",
+            );
+        }
         Ok(())
     }
 
@@ -197,5 +203,11 @@ mod tests {
         let err = TrainConfig::from_path(&path).unwrap_err().to_string();
         assert!(err.contains("mine.toml") && err.contains("missing field"), "{err}");
         assert!(TrainConfig::named_or_file("no/such.toml").unwrap_err().to_string().contains("no/such.toml"));
+        let both = TrainConfig {
+            init_model: Some("tuned.safetensors".into()),
+            torchvision_weights: Some("resnet18.safetensors".into()),
+            ..TrainConfig::cpu()
+        };
+        assert!(both.validate("both").unwrap_err().to_string().contains("exclude each other"));
     }
 }

@@ -100,18 +100,18 @@ fn a_short_run_records_legal_attempts_that_match_the_simulator_and_resumes() {
     let harvest =
         pinch(&["dataset", "from-run", "--run", dir.path().to_str().unwrap(), "--out", inhand.to_str().unwrap()]);
     let classified: Vec<&AttemptRecord> = all.iter().filter(|r| !r.frames.is_empty()).collect();
-    if classified.is_empty() {
-        assert!(stderr(&harvest).contains("--save-frames"), "{}", stderr(&harvest));
-    } else {
-        assert!(harvest.status.success(), "{}", stderr(&harvest));
-        let manifest = pinch_core::dataset::DatasetLayout::new(&inhand).read_manifest().unwrap();
-        let got: Vec<(String, u8)> = manifest.presses.iter().map(|p| (p.id.clone(), p.label)).collect();
-        let want: Vec<(String, u8)> = classified
-            .iter()
-            .map(|r| (format!("attempt{:04}", r.attempt), class_of_held(r.ground_truth_labels.as_deref().unwrap())))
-            .collect();
-        assert_eq!(got, want);
-    }
+    assert!(!classified.is_empty(), "seed 0 classifies within three attempts: {all:?}");
+    assert!(harvest.status.success(), "{}", stderr(&harvest));
+    let manifest = pinch_core::dataset::DatasetLayout::new(&inhand).read_manifest().unwrap();
+    let got: Vec<(String, u8)> = manifest.presses.iter().map(|p| (p.id.clone(), p.label)).collect();
+    let want: Vec<(String, u8)> = classified
+        .iter()
+        .map(|r| (format!("attempt{:04}", r.attempt), class_of_held(r.ground_truth_labels.as_deref().unwrap())))
+        .collect();
+    assert_eq!(got, want);
+    let again =
+        pinch(&["dataset", "from-run", "--run", dir.path().to_str().unwrap(), "--out", inhand.to_str().unwrap()]);
+    assert!(!again.status.success() && stderr(&again).contains("already exists"), "{}", stderr(&again));
 }
 
 #[test]

@@ -21,6 +21,11 @@ pub const FORMAT: &str = "pinch-dataset/1";
 pub const MANIFEST_FILE: &str = "manifest.json";
 pub const PRESS_FILE: &str = "press.json";
 
+/// Class 21 (DESIGN.md's label table): two screws, or any two or more objects held together.
+pub const TWO_SCREWS_LABEL: u8 = 21;
+/// Class 22: a plane, or nothing detected.
+pub const PLANE_LABEL: u8 = 22;
+
 /// The dataset's table of contents.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Manifest {

@@ -11,17 +11,14 @@
 //! or without saved frames are skipped and counted.
 
 use crate::record::{AttemptRecord, RecordError, read_records};
-use pinch_core::dataset::{DatasetError, DatasetLayout, FORMAT, Manifest, PressEntry, PressMeta};
+use pinch_core::dataset::{
+    DatasetError, DatasetLayout, FORMAT, Manifest, PLANE_LABEL, PressEntry, PressMeta, TWO_SCREWS_LABEL,
+};
 use pinch_tactile::sensor::{Calibration, SensorError, deformation, read_depth_png_um};
 use std::collections::BTreeMap;
 use std::ops::Range;
 use std::path::{Path, PathBuf};
 use thiserror::Error;
-
-/// Label of two or more objects held together.
-pub const SEVERAL_OBJECTS_LABEL: u8 = 21;
-/// Label of nothing held.
-pub const NOTHING_LABEL: u8 = 22;
 
 #[derive(Debug, Error)]
 pub enum HarvestError {
@@ -51,15 +48,17 @@ pub struct HarvestSummary {
 /// The class of a grasp holding `held` (catalogue labels).
 pub fn class_of_held(held: &[u8]) -> u8 {
     match held {
-        [] => NOTHING_LABEL,
+        [] => PLANE_LABEL,
         [one] => *one,
-        _ => SEVERAL_OBJECTS_LABEL,
+        _ => TWO_SCREWS_LABEL,
     }
 }
 
 /// Writes the frames of the attempts in `attempts` (all if `None`) of the run whose records
-/// are at `records` into a new dataset at `out`, which must not hold one yet. Press ids are
-/// `{prefix}{attempt:04}`, so harvests of several runs can be told apart.
+/// are at `records` into a new dataset at `out`, which must not exist yet. Press ids are
+/// `{prefix}{attempt:04}`, so harvests of several runs can be told apart. Every frame is read
+/// and checked before anything is written, and the dataset is built in `out` + `.partial` and
+/// renamed at the end, so a failed harvest leaves no dataset behind.
 pub fn harvest_run(
     records: &Path,
     out: &Path,
@@ -68,32 +67,16 @@ pub fn harvest_run(
     prefix: &str,
 ) -> Result<HarvestSummary, HarvestError> {
     let (header, records_read, _) = read_records(records)?;
-    let layout = DatasetLayout::new(out);
-    if layout.manifest().exists() {
+    if out.exists() {
         return Err(HarvestError::Invalid {
-            path: layout.manifest(),
-            detail: "a dataset is already there; harvest into a new folder".into(),
+            path: out.to_owned(),
+            detail: "already exists; harvest into a new folder".into(),
         });
     }
-    std::fs::create_dir_all(out).map_err(|source| HarvestError::Io { path: out.to_owned(), source })?;
-    let calib_path = out.join("calibration.toml");
-    pinch_core::fs::write_atomic(&calib_path, calib.to_toml_string().as_bytes())
-        .map_err(|source| HarvestError::Io { path: calib_path.clone(), source })?;
-    let mut manifest = Manifest {
-        format: FORMAT.into(),
-        calibration: "calibration.toml".into(),
-        sensors: vec!["right".into(), "left".into()],
-        presses: vec![],
-        provenance: vec![
-            ("generator".into(), "pinch-pipeline harvest".into()),
-            ("records".into(), records.display().to_string()),
-            ("configuration".into(), header.configuration.clone()),
-        ],
-    };
-    let reference = calib.reference_depth();
     let mut summary = HarvestSummary::default();
+    let mut presses = Vec::new();
     for record in records_read.iter().filter(|r| attempts.as_ref().is_none_or(|a| a.contains(&r.attempt))) {
-        let Some(frames) = saved_views(record, records)? else {
+        let Some(views) = saved_views(record, records)? else {
             summary.without_frames += 1;
             continue;
         };
@@ -101,38 +84,85 @@ pub fn harvest_run(
             summary.without_ground_truth += 1;
             continue;
         };
-        let id = format!("{prefix}{:04}", record.attempt);
-        let label = class_of_held(held);
         let mut indentation_m = 0.0f64;
-        for view in &frames {
-            let depth = read_depth_png_um(&view.depth)?;
-            let deepest = deformation(&depth, &reference)?.into_iter().filter(|d| d.is_finite()).fold(0.0f32, f32::max);
-            indentation_m = indentation_m.max(f64::from(deepest));
-            std::fs::create_dir_all(layout.press_dir(&id))
-                .map_err(|source| HarvestError::Io { path: layout.press_dir(&id), source })?;
-            copy(&view.rgb, &layout.rgb(&id, view.sensor, 0))?;
-            copy(&view.depth, &layout.depth(&id, view.sensor, 0))?;
+        for view in &views {
+            indentation_m = indentation_m.max(deepest_indentation_m(&view.depth, calib)?);
         }
         let meta = PressMeta {
-            id: id.clone(),
-            label,
+            id: format!("{prefix}{:04}", record.attempt),
+            label: class_of_held(held),
             object_labels: held.clone(),
             frames: 1,
             press_depths_m: vec![indentation_m],
             seed: record.attempt as u64,
         };
-        layout.finish_press(&meta)?;
-        manifest.presses.push(PressEntry { id, label, frames: 1 });
-        layout.write_manifest(&manifest)?;
-        *summary.presses_per_label.entry(label).or_default() += 1;
+        *summary.presses_per_label.entry(meta.label).or_default() += 1;
+        presses.push((meta, views));
     }
-    if manifest.presses.is_empty() {
-        return Err(HarvestError::Invalid {
-            path: records.to_owned(),
-            detail: "no attempt in range has saved classification frames with a ground truth (run `pinch demo` with --save-frames N)".into(),
-        });
+    if presses.is_empty() {
+        let detail = if summary.without_ground_truth > 0 {
+            "the attempts in range that saved frames have no ground truth (a real cell's run: label its frames by hand)"
+        } else {
+            "no attempt in range saved classification frames (run `pinch demo` with --save-frames N)"
+        };
+        return Err(HarvestError::Invalid { path: records.to_owned(), detail: detail.into() });
     }
+    let partial = out.with_extension("partial");
+    if partial.exists() {
+        std::fs::remove_dir_all(&partial).map_err(|source| HarvestError::Io { path: partial.clone(), source })?;
+    }
+    write_dataset(&partial, calib, &presses, records, &header.configuration)?;
+    std::fs::rename(&partial, out).map_err(|source| HarvestError::Io { path: out.to_owned(), source })?;
     Ok(summary)
+}
+
+/// The deepest gel indentation in a saved depth frame, metres.
+fn deepest_indentation_m(depth_png: &Path, calib: &Calibration) -> Result<f64, HarvestError> {
+    let depth = read_depth_png_um(depth_png)?;
+    calib.check_size(depth.width(), depth.height(), &depth_png.display().to_string())?;
+    let deepest =
+        deformation(&depth, &calib.reference_depth())?.into_iter().filter(|d| d.is_finite()).fold(0.0f32, f32::max);
+    Ok(f64::from(deepest))
+}
+
+fn write_dataset(
+    dir: &Path,
+    calib: &Calibration,
+    presses: &[(PressMeta, Vec<SavedView>)],
+    records: &Path,
+    configuration: &str,
+) -> Result<(), HarvestError> {
+    let layout = DatasetLayout::new(dir);
+    let io = |path: &Path| {
+        let path = path.to_owned();
+        move |source| HarvestError::Io { path, source }
+    };
+    std::fs::create_dir_all(dir).map_err(io(dir))?;
+    let calib_path = dir.join("calibration.toml");
+    pinch_core::fs::write_atomic(&calib_path, calib.to_toml_string().as_bytes()).map_err(io(&calib_path))?;
+    for (meta, views) in presses {
+        std::fs::create_dir_all(layout.press_dir(&meta.id)).map_err(io(&layout.press_dir(&meta.id)))?;
+        for view in views {
+            std::fs::copy(&view.rgb, layout.rgb(&meta.id, view.sensor, 0)).map_err(io(&view.rgb))?;
+            std::fs::copy(&view.depth, layout.depth(&meta.id, view.sensor, 0)).map_err(io(&view.depth))?;
+        }
+        layout.finish_press(meta)?;
+    }
+    layout.write_manifest(&Manifest {
+        format: FORMAT.into(),
+        calibration: "calibration.toml".into(),
+        sensors: vec!["right".into(), "left".into()],
+        presses: presses
+            .iter()
+            .map(|(m, _)| PressEntry { id: m.id.clone(), label: m.label, frames: m.frames })
+            .collect(),
+        provenance: vec![
+            ("generator".into(), "pinch-pipeline harvest".into()),
+            ("records".into(), records.display().to_string()),
+            ("configuration".into(), configuration.into()),
+        ],
+    })?;
+    Ok(())
 }
 
 /// One sensor's saved frame.
@@ -142,21 +172,30 @@ struct SavedView {
     depth: PathBuf,
 }
 
-/// The record's saved right and left frames (`None` when it saved none). Relative paths are
-/// taken from the records file's folder.
+/// The record's saved right and left frames (`None` when it saved none). A relative path is
+/// taken as written when it exists (the demo records them relative to where it ran), else
+/// relative to the records file's folder (a run folder that was moved).
 fn saved_views(record: &AttemptRecord, records: &Path) -> Result<Option<Vec<SavedView>>, HarvestError> {
     if record.frames.is_empty() {
         return Ok(None);
     }
     let base = records.parent().unwrap_or(Path::new("."));
     let find = |suffix: &str| -> Result<PathBuf, HarvestError> {
-        let path = record.frames.iter().find(|p| p.to_string_lossy().ends_with(suffix)).ok_or_else(|| {
+        let written = record.frames.iter().find(|p| p.to_string_lossy().ends_with(suffix)).ok_or_else(|| {
             HarvestError::Invalid {
                 path: records.to_owned(),
                 detail: format!("attempt {} lists frames but none ending in {suffix}", record.attempt),
             }
         })?;
-        Ok(if path.is_absolute() { path.clone() } else { base.join(path) })
+        let path = if written.is_absolute() || written.exists() { written.clone() } else { base.join(written) };
+        if path.is_file() {
+            Ok(path)
+        } else {
+            Err(HarvestError::Invalid {
+                path: records.to_owned(),
+                detail: format!("attempt {}: frame {} is missing", record.attempt, written.display()),
+            })
+        }
     };
     ["right", "left"]
         .into_iter()
@@ -169,10 +208,6 @@ fn saved_views(record: &AttemptRecord, records: &Path) -> Result<Option<Vec<Save
         })
         .collect::<Result<Vec<_>, _>>()
         .map(Some)
-}
-
-fn copy(from: &Path, to: &Path) -> Result<(), HarvestError> {
-    std::fs::copy(from, to).map(|_| ()).map_err(|source| HarvestError::Io { path: from.to_owned(), source })
 }
 
 #[cfg(test)]
@@ -237,6 +272,11 @@ mod tests {
             record(dir.path(), &calib, 3, None, Some(0.002)),
             record(dir.path(), &calib, 4, Some(vec![7]), Some(0.003)),
         ];
+        let mut attempts = attempts;
+        // A run folder that moved: frame paths relative to the records' folder.
+        for path in &mut attempts[2].frames {
+            *path = path.strip_prefix(dir.path()).unwrap().to_owned();
+        }
         attempts.iter().for_each(|r| writer.append(r).unwrap());
         let out = dir.path().join("inhand");
         let summary = harvest_run(&records, &out, &calib, Some(0..4), "s7_").unwrap();
@@ -251,9 +291,34 @@ mod tests {
         assert_eq!((first.label, first.object_labels.clone()), (5, vec![5]));
         assert!((first.press_depths_m[0] - 0.004).abs() < 2e-6, "{:?}", first.press_depths_m);
         let again = harvest_run(&records, &out, &calib, None, "s7_").unwrap_err().to_string();
-        assert!(again.contains("manifest.json") && again.contains("already"), "{again}");
-        let empty = harvest_run(&records, &dir.path().join("none"), &calib, Some(1..2), "x").unwrap_err().to_string();
+        assert!(again.contains("inhand") && again.contains("already exists"), "{again}");
+        let none = dir.path().join("none");
+        let empty = harvest_run(&records, &none, &calib, Some(1..2), "x").unwrap_err().to_string();
         assert!(empty.contains("records.jsonl") && empty.contains("--save-frames"), "{empty}");
+        let unlabelled = harvest_run(&records, &none, &calib, Some(3..4), "x").unwrap_err().to_string();
+        assert!(unlabelled.contains("no ground truth"), "{unlabelled}");
+        assert!(!none.exists(), "a refused harvest writes nothing");
+    }
+
+    #[test]
+    fn a_missing_or_corrupt_frame_is_named_and_nothing_is_written() {
+        let dir = tempfile::tempdir().unwrap();
+        let calib = Calibration::densetact_default();
+        let records = dir.path().join("records.jsonl");
+        let mut writer = RecordWriter::create(&records, &RunHeader::new("test run")).unwrap();
+        let good = record(dir.path(), &calib, 0, Some(vec![5]), Some(0.004));
+        let broken = record(dir.path(), &calib, 1, Some(vec![3]), Some(0.004));
+        let gone = record(dir.path(), &calib, 2, Some(vec![3]), Some(0.004));
+        [&good, &broken, &gone].iter().for_each(|r| writer.append(r).unwrap());
+        std::fs::write(&broken.frames[3], b"not a png").unwrap();
+        std::fs::remove_file(&gone.frames[2]).unwrap();
+        let out = dir.path().join("inhand");
+        let err = harvest_run(&records, &out, &calib, Some(0..2), "a").unwrap_err().to_string();
+        assert!(err.contains("attempt0001_left_depth_um.png"), "{err}");
+        assert!(!out.exists() && !out.with_extension("partial").exists());
+        let err = harvest_run(&records, &out, &calib, Some(2..3), "a").unwrap_err().to_string();
+        assert!(err.contains("attempt0002_left_rgb.png") && err.contains("missing"), "{err}");
+        assert!(!out.exists());
     }
 
     #[test]

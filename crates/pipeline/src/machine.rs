@@ -107,7 +107,9 @@ pub struct TactileClosing {
 impl TactileClosing {
     /// Whether a contact at `contact_m` (fingertip frame) is inside the pinch cone.
     pub fn counts_as_pinch(&self, contact_m: &Point3<f64>) -> bool {
-        self.pinch_cone_rad.is_none_or(|cone| contact_m.coords.angle(&Vector3::z()) <= cone)
+        let Some(cone) = self.pinch_cone_rad else { return true };
+        // A contact at the hemisphere centre has no direction: never a pinch.
+        contact_m.coords.norm() > 0.0 && contact_m.coords.angle(&Vector3::z()) <= cone
     }
 }
 

@@ -355,4 +355,6 @@ fn tactile_closing_ignores_the_pile_pressed_into_the_gels_underside() {
     let entries = log.lock().unwrap().clone();
     let start = entries.iter().position(|e| *e == expected[0]).expect("closing starts at 40 mm");
     assert_eq!(entries[start..start + 4], expected[..], "two frames pressed from below, pinch at 38 mm, squeeze 1 mm");
+    let grasp = record.states.iter().find(|v| v.state == State::Grasp).unwrap();
+    assert!(grasp.exit_reason.contains("pinch contact at 38.0 mm, squeezed to 37.0 mm"), "{}", grasp.exit_reason);
 }

@@ -28,10 +28,7 @@ use thiserror::Error;
 /// The two-screw pairings of label 21: same-head and mixed-head pairs of the demo's screws.
 pub const SCREW_PAIRINGS: [(u8, u8); 7] = [(1, 3), (1, 5), (3, 6), (5, 7), (6, 8), (1, 1), (3, 3)];
 
-/// Label 22 (plane or nothing).
-pub const PLANE_LABEL: u8 = 22;
-/// Label 21 (two screws).
-pub const TWO_SCREWS_LABEL: u8 = 21;
+pub use pinch_core::dataset::{PLANE_LABEL, TWO_SCREWS_LABEL};
 
 /// What to generate.
 #[derive(Debug, Clone, PartialEq)]

@@ -81,18 +81,25 @@ fn bins(world: &SimWorld) -> BinLayout {
     BinLayout { bins, default_bin: at(centre[0] + 0.40, centre[1]) }
 }
 
+/// The tactile closing of the run (None: close to a fixed separation).
+fn closing(position_closing: bool) -> Option<TactileClosing> {
+    (!position_closing).then(TactileClosing::default)
+}
+
 /// The closing in the run header, with the parameters a resume must not change.
-fn closing_name(position_closing: bool) -> String {
-    if position_closing {
-        return "position".into();
-    }
-    match TactileClosing::default().pinch_cone_rad {
-        Some(cone) => format!("tactile-cone{:.0}", cone.to_degrees()),
-        None => "tactile".into(),
+fn closing_name(closing: Option<&TactileClosing>) -> String {
+    match closing.map(|c| c.pinch_cone_rad) {
+        None => "position".into(),
+        Some(Some(cone)) => format!("tactile-cone{:.0}", cone.to_degrees()),
+        Some(None) => "tactile".into(),
     }
 }
 
-fn pipeline_config(world: &SimWorld, use_both_sensors: bool, tactile_closing: bool) -> anyhow::Result<PipelineConfig> {
+fn pipeline_config(
+    world: &SimWorld,
+    use_both_sensors: bool,
+    tactile_closing: Option<TactileClosing>,
+) -> anyhow::Result<PipelineConfig> {
     let model = world.gripper().model();
     let bowl = &world.config().bowl;
     Ok(PipelineConfig {
@@ -103,7 +110,7 @@ fn pipeline_config(world: &SimWorld, use_both_sensors: bool, tactile_closing: bo
         closed_posture: model.facing_posture(0.026)?,
         contact_stop_force_n: 8.0,
         sense_wait_s: 0.3,
-        tactile_closing: if tactile_closing { Some(TactileClosing::default()) } else { None },
+        tactile_closing,
         max_detect_frames: 5,
         reject_labels: REJECT_LABELS.to_vec(),
         use_both_sensors,
@@ -158,7 +165,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         "sim seed={} pile={pile} model-weights-fnv1a={} act-on={sensors} closing={}",
         args.seed,
         classifier.meta().weights_fnv1a,
-        closing_name(args.position_closing)
+        closing_name(closing(args.position_closing).as_ref())
     ));
     let records_path = args.out.join("records.jsonl");
     let (mut writer, mut records) = open_records(&records_path, &header, args.resume)?;
@@ -222,7 +229,7 @@ impl DemoCell {
         for index in records.iter().flat_map(left_bowl_indices) {
             world.remove_object(index);
         }
-        let config = pipeline_config(&world, !args.one_sensor, !args.position_closing)?;
+        let config = pipeline_config(&world, !args.one_sensor, closing(args.position_closing))?;
         let controller = InHandController::new(InHandConfig::default(), world.gripper().model().clone())?;
         let sim = SimCell::new(world);
         let cell = Cell {
