@@ -98,7 +98,8 @@ pub struct TactileClosing {
     /// 60–90° off the apex, while an object pinched between the fingertips is first touched
     /// within asin(lens radius / gel radius) ≈ 33° of it (an 8.4 mm lens at 26 mm separation,
     /// 15.5 mm gels). With None, any cluster stopped the closing: 145 attempts of `pinch demo`
-    /// (seed 0) failed 50 grasps, mostly where the descent had already pressed the right gel.
+    /// (seed 0) failed 50 grasps, mostly where the descent had already pressed the right gel;
+    /// with the 45° cone the same seed's first 40 attempts failed 6 grasps instead of 19.
     /// (Counting a cluster only once it had deepened by 1 mm held clumps of 2–5 screws in 3 of
     /// 5 attempts.)
     pub pinch_cone_rad: Option<f64>,
