@@ -11,6 +11,7 @@
 //! or without saved frames are skipped and counted.
 
 use crate::record::{AttemptRecord, RecordError, read_records};
+use pinch_core::RadialDepth;
 use pinch_core::dataset::{
     DatasetError, DatasetLayout, FORMAT, Manifest, PLANE_LABEL, PressEntry, PressMeta, TWO_SCREWS_LABEL,
 };
@@ -73,6 +74,7 @@ pub fn harvest_run(
             detail: "already exists; harvest into a new folder".into(),
         });
     }
+    let reference = calib.reference_depth();
     let mut summary = HarvestSummary::default();
     let mut presses = Vec::new();
     for record in records_read.iter().filter(|r| attempts.as_ref().is_none_or(|a| a.contains(&r.attempt))) {
@@ -86,7 +88,7 @@ pub fn harvest_run(
         };
         let mut indentation_m = 0.0f64;
         for view in &views {
-            indentation_m = indentation_m.max(deepest_indentation_m(&view.depth, calib)?);
+            indentation_m = indentation_m.max(deepest_indentation_m(&view.depth, calib, &reference)?);
         }
         let meta = PressMeta {
             id: format!("{prefix}{:04}", record.attempt),
@@ -117,11 +119,10 @@ pub fn harvest_run(
 }
 
 /// The deepest gel indentation in a saved depth frame, metres.
-fn deepest_indentation_m(depth_png: &Path, calib: &Calibration) -> Result<f64, HarvestError> {
+fn deepest_indentation_m(depth_png: &Path, calib: &Calibration, reference: &RadialDepth) -> Result<f64, HarvestError> {
     let depth = read_depth_png_um(depth_png)?;
     calib.check_size(depth.width(), depth.height(), &depth_png.display().to_string())?;
-    let deepest =
-        deformation(&depth, &calib.reference_depth())?.into_iter().filter(|d| d.is_finite()).fold(0.0f32, f32::max);
+    let deepest = deformation(&depth, reference)?.into_iter().filter(|d| d.is_finite()).fold(0.0f32, f32::max);
     Ok(f64::from(deepest))
 }
 
@@ -259,12 +260,18 @@ mod tests {
         }
     }
 
+    /// The records file of a run made of `attempts`, in `dir`.
+    fn write_run(dir: &Path, attempts: &[&AttemptRecord]) -> PathBuf {
+        let records = dir.join("records.jsonl");
+        let mut writer = RecordWriter::create(&records, &RunHeader::new("test run")).unwrap();
+        attempts.iter().for_each(|r| writer.append(r).unwrap());
+        records
+    }
+
     #[test]
     fn a_run_with_saved_frames_becomes_a_labelled_dataset() {
         let dir = tempfile::tempdir().unwrap();
         let calib = Calibration::densetact_default();
-        let records = dir.path().join("records.jsonl");
-        let mut writer = RecordWriter::create(&records, &RunHeader::new("test run")).unwrap();
         let attempts = [
             record(dir.path(), &calib, 0, Some(vec![5]), Some(0.004)),
             record(dir.path(), &calib, 1, Some(vec![]), None),
@@ -277,7 +284,7 @@ mod tests {
         for path in &mut attempts[2].frames {
             *path = path.strip_prefix(dir.path()).unwrap().to_owned();
         }
-        attempts.iter().for_each(|r| writer.append(r).unwrap());
+        let records = write_run(dir.path(), &attempts.iter().collect::<Vec<_>>());
         let out = dir.path().join("inhand");
         let summary = harvest_run(&records, &out, &calib, Some(0..4), "s7_").unwrap();
         assert_eq!(summary.presses_per_label, BTreeMap::from([(5, 1), (21, 1)]));
@@ -304,12 +311,10 @@ mod tests {
     fn a_missing_or_corrupt_frame_is_named_and_nothing_is_written() {
         let dir = tempfile::tempdir().unwrap();
         let calib = Calibration::densetact_default();
-        let records = dir.path().join("records.jsonl");
-        let mut writer = RecordWriter::create(&records, &RunHeader::new("test run")).unwrap();
         let good = record(dir.path(), &calib, 0, Some(vec![5]), Some(0.004));
         let broken = record(dir.path(), &calib, 1, Some(vec![3]), Some(0.004));
         let gone = record(dir.path(), &calib, 2, Some(vec![3]), Some(0.004));
-        [&good, &broken, &gone].iter().for_each(|r| writer.append(r).unwrap());
+        let records = write_run(dir.path(), &[&good, &broken, &gone]);
         std::fs::write(&broken.frames[3], b"not a png").unwrap();
         std::fs::remove_file(&gone.frames[2]).unwrap();
         let out = dir.path().join("inhand");
