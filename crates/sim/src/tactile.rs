@@ -30,11 +30,12 @@ pub use shading::Lighting;
 
 use crate::objects::sdf::FastHypot;
 use crate::objects::{self, CatalogueObject, ObjectError};
-use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
+use nalgebra::{Isometry3, Matrix3, Point3, Translation3, UnitQuaternion, Vector3};
 use pinch_core::{RadialDepth, RgbImage};
 use pinch_tactile::sensor::Calibration;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
+use std::ops::Range;
 use std::sync::{Arc, Mutex};
 use thiserror::Error;
 
@@ -171,7 +172,10 @@ impl Shape {
 struct Body {
     shape: Shape,
     pose: Isometry3<f64>,
-    inverse: Isometry3<f64>,
+    /// The inverse pose as a rotation matrix and translation: applying it is the inner loop of
+    /// tracing, and a matrix product costs half a quaternion rotation.
+    inverse_rotation: Matrix3<f64>,
+    inverse_translation: Vector3<f64>,
     centre: Vector3<f64>,
     bound: f64,
     half: Vector3<f64>,
@@ -201,7 +205,8 @@ impl Body {
         Ok(Self {
             shape,
             pose: *pose,
-            inverse: pose.inverse(),
+            inverse_rotation: pose.rotation.inverse().to_rotation_matrix().into_inner(),
+            inverse_translation: pose.inverse().translation.vector,
             centre: pose.translation.vector,
             bound: shape.bounding_radius() * (1.0 + 1e-9) + 1e-9,
             half: shape.half_extents().add_scalar(1e-7),
@@ -209,20 +214,28 @@ impl Body {
         })
     }
 
+    fn to_local(&self, p: &Vector3<f64>) -> Point3<f64> {
+        Point3::from(self.inverse_rotation * p + self.inverse_translation)
+    }
+
     fn sdf_tip(&self, p: &Vector3<f64>) -> f64 {
-        self.shape.sdf(&(self.inverse * Point3::from(*p)))
+        self.shape.sdf(&self.to_local(p))
     }
 
     /// The smallest interval containing every crossing of the ray with the body's part boxes.
     fn parts_interval(&self, d: &Vector3<f64>) -> Option<(f64, f64)> {
-        let origin = self.inverse.translation.vector;
-        let dir = self.inverse.rotation * d;
-        self.parts.iter().filter_map(|(c, h)| slab(&origin, &dir, c, h)).reduce(|a, b| (a.0.min(b.0), a.1.max(b.1)))
+        let origin = self.inverse_translation;
+        let dir = self.inverse_rotation * d;
+        let inv_dir = dir.map(|c| 1.0 / c);
+        self.parts
+            .iter()
+            .filter_map(|(c, h)| slab(&origin, &dir, &inv_dir, c, h))
+            .reduce(|a, b| (a.0.min(b.0), a.1.max(b.1)))
     }
 
     /// Whether `p` (fingertip frame) lies within `margin` of the body's box.
     fn near_box(&self, p: &Vector3<f64>, margin: f64) -> bool {
-        let q = self.inverse * Point3::from(*p);
+        let q = self.to_local(p);
         (0..3).all(|a| q[a].abs() <= self.half[a] + margin)
     }
 
@@ -234,23 +247,33 @@ impl Body {
         if t_start >= t_end {
             return Ok(None);
         }
-        // Over-relaxed sphere tracing (Keinert et al., "Enhanced Sphere Tracing", 2014): step
-        // 1.6 times the distance bound while consecutive unbounding spheres overlap, which keeps
-        // it from skipping a surface; fall back to plain steps (from the last safe point) when
-        // they do not or when a step lands inside.
-        const RELAX: f64 = 1.6;
-        let (mut t, mut prev_s, mut prev_step) = (t_start, 0.0f64, 0.0f64);
-        let mut relax = RELAX;
+        // Over-relaxed sphere tracing (Keinert et al., "Enhanced Sphere Tracing", 2014): step ω
+        // times the distance bound s while consecutive unbounding spheres overlap, which keeps it
+        // from skipping a surface, and go back to the last safe point for one plain step when they
+        // do not or a step lands inside. ω adapts to the ray: with k = −ds/dt measured over the
+        // last step, ω = 1/k ∈ [1, 2] lands on a plane surface in one step. Thread flanks meet
+        // the rays at about 60° (k ≈ ½), where plain steps only halve the distance each time.
+        // A step that lands within the tolerance of a surface ends the trace.
+        const FIRST_RELAX: f64 = 1.6;
+        let (mut t, mut prev_s, mut prev_step, mut relax) = (t_start, 0.0f64, 0.0f64, FIRST_RELAX);
         for step in 0..MAX_STEPS {
             let s = self.sdf_tip(&(d * t));
-            if relax > 1.0 && prev_step > 0.0 && (s < 0.0 || s + prev_s < prev_step) {
-                t -= prev_step * (1.0 - 1.0 / relax);
-                relax = 1.0;
-                prev_step = 0.0;
+            let relaxed = relax > 1.0 && prev_step > 0.0;
+            if relaxed && (s < -HIT_EPS_M || (s >= HIT_EPS_M && s + prev_s < prev_step)) {
+                t -= prev_step - prev_s;
+                (prev_step, relax) = (0.0, 1.0);
                 continue;
             }
             if s < HIT_EPS_M {
                 return if s < -HIT_EPS_M && step == 0 && t == 0.0 { Err(()) } else { Ok(Some(t)) };
+            }
+            relax = match prev_step > 0.0 {
+                true if prev_s - s > 0.0 => (prev_step / (prev_s - s)).clamp(1.0, 2.0),
+                true => 2.0,
+                false => 1.0,
+            };
+            if step == 0 {
+                relax = FIRST_RELAX;
             }
             prev_s = s;
             prev_step = s * relax;
@@ -263,8 +286,15 @@ impl Body {
     }
 }
 
-/// The interval of t ≥ 0 in which origin + t·dir lies inside the box (centre, half extents).
-fn slab(origin: &Vector3<f64>, dir: &Vector3<f64>, centre: &Vector3<f64>, half: &Vector3<f64>) -> Option<(f64, f64)> {
+/// The interval of t ≥ 0 in which origin + t·dir lies inside the box (centre, half extents);
+/// `inv_dir` is 1/dir per axis (±∞ for a zero component), shared by every box of a ray.
+fn slab(
+    origin: &Vector3<f64>,
+    dir: &Vector3<f64>,
+    inv_dir: &Vector3<f64>,
+    centre: &Vector3<f64>,
+    half: &Vector3<f64>,
+) -> Option<(f64, f64)> {
     let (mut t0, mut t1) = (0.0f64, f64::INFINITY);
     for a in 0..3 {
         let o = origin[a] - centre[a];
@@ -274,7 +304,7 @@ fn slab(origin: &Vector3<f64>, dir: &Vector3<f64>, centre: &Vector3<f64>, half: 
             }
             continue;
         }
-        let (ta, tb) = ((-half[a] - o) / dir[a], (half[a] - o) / dir[a]);
+        let (ta, tb) = ((-half[a] - o) * inv_dir[a], (half[a] - o) * inv_dir[a]);
         t0 = t0.max(ta.min(tb));
         t1 = t1.min(ta.max(tb));
         if t0 > t1 {
@@ -337,6 +367,9 @@ pub struct TactileRenderer {
     height: usize,
     dirs: Vec<Vector3<f64>>,
     rho_rel: Vec<f32>,
+    /// Per row, the pixels inside the image circle, or `None` where they are not one run (they
+    /// always are for a radial lens model; the fallback checks each pixel).
+    inside_runs: Vec<Option<Range<usize>>>,
     reference: Vec<f32>,
     lighting: Lighting,
     base: Vec<[f32; 3]>,
@@ -367,6 +400,7 @@ impl TactileRenderer {
                 });
             }
         }
+        let inside_runs = rho_rel.chunks(width).map(inside_run).collect();
         let reference = calib.reference_depth().r_m().to_vec();
         let lighting = Lighting::default();
         let base = undeformed_image(&lighting, &rho_rel);
@@ -377,6 +411,7 @@ impl TactileRenderer {
             height,
             dirs,
             rho_rel,
+            inside_runs,
             reference,
             lighting,
             base,
@@ -570,20 +605,21 @@ impl TactileRenderer {
         let rect = hits.rect;
         let radius = self.calib.radius_m();
         let axis = self.dirs[(rect.v0 + deepest / rect.width()) * self.width + rect.u0 + deepest % rect.width()];
-        hits.overlap
-            .iter()
-            .enumerate()
-            .map(|(j, &o)| {
-                if !(o > 0.0) {
-                    return 0.0;
+        let mut along_axis = vec![0.0; hits.overlap.len()];
+        along_axis.par_chunks_mut(rect.width()).zip(hits.overlap.par_chunks(rect.width())).enumerate().for_each(
+            |(row, (out, overlap))| {
+                let dirs = &self.dirs[(rect.v0 + row) * self.width + rect.u0..][..rect.width()];
+                for ((out, &o), d) in out.iter_mut().zip(overlap).zip(dirs) {
+                    if o > 0.0 {
+                        let q = d * (radius - o);
+                        let qn = q.dot(&axis);
+                        let disc = qn * qn - q.norm_squared() + radius * radius;
+                        *out = if disc > 0.0 { disc.sqrt() - qn } else { o };
+                    }
                 }
-                let d = &self.dirs[(rect.v0 + j / rect.width()) * self.width + rect.u0 + j % rect.width()];
-                let q = d * (radius - o);
-                let qn = q.dot(&axis);
-                let disc = qn * qn - q.norm_squared() + radius * radius;
-                if disc > 0.0 { disc.sqrt() - qn } else { o }
-            })
-            .collect()
+            },
+        );
+        along_axis
     }
 
     /// Apply the gel model to the overlaps, writing r = R − w into `depth`; returns the region
@@ -701,17 +737,19 @@ impl TactileRenderer {
     }
 
     fn contact_mask(&self, bodies: &[Body], depth: &[f32], mask: &mut [u8]) {
-        let mut best = vec![f64::INFINITY; mask.len()];
         let width = self.width;
-        for (k, body) in bodies.iter().enumerate() {
-            let Some(rect) =
-                self.footprint_or_full(body, 2.0 * MASK_TOLERANCE_M, self.calib.radius_m() + TRACE_ABOVE_M)
-            else {
-                continue;
-            };
+        let t_max = self.calib.radius_m() + TRACE_ABOVE_M;
+        let rects: Vec<Option<Rect>> =
+            bodies.iter().map(|body| self.footprint_or_full(body, 2.0 * MASK_TOLERANCE_M, t_max)).collect();
+        let Some(all) = rects.iter().flatten().copied().reduce(|a, b| a.union(&b)) else { return };
+        // The nearest body's distance so far, over the union of the footprints only.
+        let mut best = vec![f64::INFINITY; all.width() * all.height()];
+        for (k, (body, rect)) in bodies.iter().zip(&rects).enumerate() {
+            let Some(rect) = rect else { continue };
+            let best_rows = (rect.v0 - all.v0) * all.width()..(rect.v1 - all.v0) * all.width();
             mask[rect.v0 * width..rect.v1 * width]
                 .par_chunks_mut(width)
-                .zip(best[rect.v0 * width..rect.v1 * width].par_chunks_mut(width))
+                .zip(best[best_rows].par_chunks_mut(all.width()))
                 .enumerate()
                 .for_each(|(row, (mask_row, best_row))| {
                     let v = rect.v0 + row;
@@ -725,8 +763,9 @@ impl TactileRenderer {
                             continue;
                         }
                         let s = body.sdf_tip(&p);
-                        if s <= MASK_TOLERANCE_M && s < best_row[u] {
-                            best_row[u] = s;
+                        let best = &mut best_row[u - all.u0];
+                        if s <= MASK_TOLERANCE_M && s < *best {
+                            *best = s;
                             mask_row[u] = (k + 1) as u8;
                         }
                     }
@@ -767,12 +806,22 @@ impl TactileRenderer {
                 } else {
                     noise.fill(0.0);
                 }
-                for (u, colour) in colours.iter().enumerate() {
-                    if !self.inside(v * width + u) {
-                        continue;
+                let grey = |colour: f32, noise: f32| (colour + sigma * noise + 0.5).clamp(0.0, 255.0) as u8;
+                match &self.inside_runs[v] {
+                    // One branch-free (vectorisable) run per row.
+                    Some(run) => {
+                        let flat = colours[run.clone()].as_flattened();
+                        let span = 3 * run.start..3 * run.end;
+                        for ((out, &colour), &n) in row[span.clone()].iter_mut().zip(flat).zip(&noise[span]) {
+                            *out = grey(colour, n);
+                        }
                     }
-                    for c in 0..3 {
-                        row[3 * u + c] = (colour[c] + sigma * noise[3 * u + c] + 0.5).clamp(0.0, 255.0) as u8;
+                    None => {
+                        for (u, colour) in colours.iter().enumerate().filter(|(u, _)| self.inside(v * width + u)) {
+                            for c in 0..3 {
+                                row[3 * u + c] = grey(colour[c], noise[3 * u + c]);
+                            }
+                        }
                     }
                 }
             },
@@ -819,6 +868,13 @@ impl TactileRenderer {
             },
         );
     }
+}
+
+/// The pixels of a row that lie inside the image circle (finite `rho_rel`), if they form one run.
+fn inside_run(rho_rel_row: &[f32]) -> Option<Range<usize>> {
+    let first = rho_rel_row.iter().position(|r| r.is_finite()).unwrap_or(0);
+    let end = rho_rel_row.iter().rposition(|r| r.is_finite()).map_or(first, |last| last + 1);
+    rho_rel_row[first..end].iter().all(|r| r.is_finite()).then_some(first..end)
 }
 
 fn undeformed_image(lighting: &Lighting, rho_rel: &[f32]) -> Vec<[f32; 3]> {

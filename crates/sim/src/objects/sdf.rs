@@ -106,9 +106,20 @@ pub fn half_circle_xy(p: &Point3<f64>, c: [f64; 2], radius: f64, right: bool) ->
 /// the axis from a crest centre), for a 60° thread of `pitch` with major radius `r_major` and
 /// depth `depth` (ASME B1.1: crest flat P/8, flanks at 30° to the radial direction, the rest root).
 pub fn thread_radius(zeta: f64, pitch: f64, r_major: f64, depth: f64) -> f64 {
-    let c = (zeta / pitch - (zeta / pitch).round()).abs() * pitch;
+    let c = distance_to_integer(zeta / pitch) * pitch;
     let flank = (c - pitch / 16.0).max(0.0) * FLANK_SLOPE;
     r_major - flank.min(depth)
+}
+
+/// |x − round(x)|, without `f64::round`, which is a libm call on the baseline x86-64 target and
+/// was 2 % of a render (the truncating cast is one instruction).
+fn distance_to_integer(x: f64) -> f64 {
+    let a = x.abs();
+    if a >= 4.5e15 {
+        return 0.0;
+    }
+    let frac = a - (a as i64) as f64;
+    frac.min(1.0 - frac)
 }
 
 /// dr/dζ on a 60° flank: tan(60°).
@@ -158,7 +169,12 @@ pub fn fast_atan2(y: f64, x: f64) -> f64 {
         0.011_256_770_442_636_475,
         -0.001_877_351_642_785_967_9,
     ];
-    let mut r = C.iter().rev().fold(0.0, |acc, c| acc * s + c) * a;
+    // Estrin's scheme: the same polynomial as Horner's rule with a quarter of its chain of
+    // dependent multiply-adds, which is what this function's time is.
+    let (s2, s4) = (s * s, s * s * s * s);
+    let pair = |k: usize| C[k] + C[k + 1] * s;
+    let low = pair(0) + pair(2) * s2 + (pair(4) + pair(6) * s2) * s4;
+    let mut r = (low + pair(8) * s4 * s4) * a;
     if ay > ax {
         r = std::f64::consts::FRAC_PI_2 - r;
     }
@@ -182,6 +198,14 @@ mod tests {
 
     fn p(x: f64, y: f64, z: f64) -> Point3<f64> {
         Point3::new(x, y, z)
+    }
+
+    #[test]
+    fn distance_to_integer_matches_round() {
+        for &x in &[0.0, 0.25, 0.5, 0.75, 1.0, -0.3, -2.5, 7.49, -7.51, 1e6 + 0.2, 3.0e15, -9e15] {
+            let expected = (x - f64::round(x)).abs();
+            assert!((distance_to_integer(x) - expected).abs() < 1e-9, "{x}");
+        }
     }
 
     #[test]

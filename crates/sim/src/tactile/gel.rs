@@ -27,6 +27,7 @@
 //! 4. **No penetration.** The surface never enters an object: w ≥ o wherever a ray meets one.
 
 use nalgebra::Vector3;
+use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 use std::collections::VecDeque;
 
@@ -95,17 +96,18 @@ fn hertz_exterior_table(x: f64) -> f64 {
     table[i] + (table[i + 1] - table[i]) * (f - i as f64)
 }
 
-/// Sliding maximum over ±`half` samples, in place.
-fn sliding_max(values: &mut [f64], half: usize, scratch: &mut Vec<f64>, deque: &mut VecDeque<usize>) {
-    scratch.clear();
-    scratch.extend_from_slice(values);
+/// Sliding maximum over ±`half` samples, in place (a monotone deque of candidate indices).
+fn sliding_max(values: &mut [f64], half: usize, scratch: &mut SlidingMaxScratch) {
+    let SlidingMaxScratch { copy, deque } = scratch;
+    copy.clear();
+    copy.extend_from_slice(values);
     deque.clear();
     let n = values.len();
     let mut next = 0;
     for (i, out) in values.iter_mut().enumerate() {
         let hi = (i + half).min(n - 1);
         while next <= hi {
-            while deque.back().is_some_and(|&j| scratch[j] <= scratch[next]) {
+            while deque.back().is_some_and(|&j| copy[j] <= copy[next]) {
                 deque.pop_back();
             }
             deque.push_back(next);
@@ -114,88 +116,154 @@ fn sliding_max(values: &mut [f64], half: usize, scratch: &mut Vec<f64>, deque: &
         while deque.front().is_some_and(|&j| j + half < i) {
             deque.pop_front();
         }
-        *out = scratch[*deque.front().expect("window is never empty")];
+        *out = copy[*deque.front().expect("window is never empty")];
     }
+}
+
+#[derive(Default)]
+struct SlidingMaxScratch {
+    copy: Vec<f64>,
+    deque: VecDeque<usize>,
+}
+
+/// Applies `line` to every column of a row-major `width`-wide image, in parallel over columns:
+/// each column is gathered into a contiguous buffer, transformed and scattered back.
+fn for_each_column<T: Copy + Send + Sync>(values: &mut [T], width: usize, line: impl Fn(&mut [T]) + Sync) {
+    let height = values.len() / width;
+    let columns: Vec<Vec<T>> = (0..width)
+        .into_par_iter()
+        .map(|u| {
+            let mut column: Vec<T> = (0..height).map(|v| values[v * width + u]).collect();
+            line(&mut column);
+            column
+        })
+        .collect();
+    values.par_chunks_mut(width).enumerate().for_each(|(v, row)| {
+        for (u, x) in row.iter_mut().enumerate() {
+            *x = columns[u][v];
+        }
+    });
 }
 
 /// The maximum of `values` (row-major, `width` wide) over a square window of ±`half` pixels.
 pub fn square_max_filter(values: &[f64], width: usize, half: usize) -> Vec<f64> {
-    let height = values.len() / width;
     let mut out = values.to_vec();
-    let (mut scratch, mut deque) = (Vec::new(), VecDeque::new());
-    for row in out.chunks_mut(width) {
-        sliding_max(row, half, &mut scratch, &mut deque);
-    }
-    let mut column = vec![0.0; height];
-    for u in 0..width {
-        for v in 0..height {
-            column[v] = out[v * width + u];
-        }
-        sliding_max(&mut column, half, &mut scratch, &mut deque);
-        for v in 0..height {
-            out[v * width + u] = column[v];
-        }
-    }
+    out.par_chunks_mut(width).for_each_init(SlidingMaxScratch::default, |scratch, row| sliding_max(row, half, scratch));
+    for_each_column(&mut out, width, |column| sliding_max(column, half, &mut SlidingMaxScratch::default()));
     out
 }
 
 /// For every cell of a `width`×`height` grid, the seed cell nearest to it in pixel distance
-/// (`None` where there is no seed), by two raster passes over the 8-neighbourhood
-/// (Danielsson's vector propagation; within a pixel of the exact Euclidean nearest seed).
+/// (`None` where there is no seed), exactly: the separable Euclidean distance transform of
+/// Felzenszwalb and Huttenlocher ("Distance Transforms of Sampled Functions", Theory of
+/// Computing 8, 2012), which keeps the arg-min. Columns first (nearest seed row per column),
+/// then each row takes the lower envelope of the parabolas (u − u')² + g(u')²; both passes run in
+/// parallel over lines. Ties are broken deterministically (the same input gives the same seeds).
 pub fn nearest_seed(seeds: &[bool], width: usize, height: usize) -> Vec<Option<(u32, u32)>> {
-    const NONE: i32 = i32::MIN / 4;
-    // Seed coordinates per cell on a grid padded by one cell, so that neighbours need no checks.
-    let pw = width + 2;
-    let mut su = vec![NONE; pw * (height + 2)];
-    let mut sv = vec![NONE; pw * (height + 2)];
-    for (i, _) in seeds.iter().enumerate().filter(|(_, s)| **s) {
-        let (u, v) = (i % width, i / width);
-        su[(v + 1) * pw + u + 1] = u as i32;
-        sv[(v + 1) * pw + u + 1] = v as i32;
+    let seed_row = nearest_seed_rows(seeds, width, height);
+    let mut out = vec![None; width * height];
+    out.par_chunks_mut(width).zip(seed_row.par_chunks(width)).enumerate().for_each_init(
+        LowerEnvelope::default,
+        |envelope, (v, (row, seed_row))| {
+            let column_gap = |u: usize| (seed_row[u] != NO_SEED).then(|| (i64::from(seed_row[u]) - v as i64).pow(2));
+            envelope.build(width, column_gap);
+            for (u, cell) in row.iter_mut().enumerate() {
+                *cell = envelope.arg_min(u).map(|su| (su as u32, seed_row[su]));
+            }
+        },
+    );
+    out
+}
+
+const NO_SEED: u32 = u32::MAX;
+
+/// Per cell, the row of the nearest seed in its column (ties to the upper), or [`NO_SEED`]:
+/// a pass down and a pass up the image, a whole row at a time (row-major, so it vectorises).
+fn nearest_seed_rows(seeds: &[bool], width: usize, height: usize) -> Vec<u32> {
+    let mut nearest = vec![NO_SEED; width * height];
+    let mut last = vec![NO_SEED; width];
+    for v in 0..height {
+        let (flags, out) = (&seeds[v * width..(v + 1) * width], &mut nearest[v * width..(v + 1) * width]);
+        for ((l, &f), o) in last.iter_mut().zip(flags).zip(out) {
+            if f {
+                *l = v as u32;
+            }
+            *o = *l;
+        }
     }
-    let mut relax = |u: usize, v: usize, offsets: &[isize]| {
-        let c = (v + 1) * pw + u + 1;
-        let (x, y) = (u as i64, v as i64);
-        let dist = |a: i32, b: i32| {
-            let (du, dv) = (x - a as i64, y - b as i64);
-            du * du + dv * dv
-        };
-        let mut best = if su[c] == NONE { i64::MAX } else { dist(su[c], sv[c]) };
-        for &off in offsets {
-            let j = (c as isize + off) as usize;
-            if su[j] != NONE {
-                let d = dist(su[j], sv[j]);
-                if d < best {
-                    best = d;
-                    su[c] = su[j];
-                    sv[c] = sv[j];
-                }
+    last.fill(NO_SEED);
+    for v in (0..height).rev() {
+        let (flags, out) = (&seeds[v * width..(v + 1) * width], &mut nearest[v * width..(v + 1) * width]);
+        let here = v as u32;
+        for ((l, &f), o) in last.iter_mut().zip(flags).zip(out) {
+            if f {
+                *l = here;
+            }
+            // The seed below wins only when strictly closer than the one above.
+            let below_closer = *l != NO_SEED && (*o == NO_SEED || *l - here < here - *o);
+            if below_closer {
+                *o = *l;
             }
         }
-    };
-    let p = pw as isize;
-    for v in 0..height {
-        for u in 0..width {
-            relax(u, v, &[-p - 1, -p, -p + 1, -1]);
-        }
-        for u in (0..width).rev() {
-            relax(u, v, &[1]);
+    }
+    nearest
+}
+
+/// The lower envelope of the parabolas (x − q)² + f(q) over the q where f is defined
+/// (Felzenszwalb and Huttenlocher's 1-D pass), reusable across lines.
+#[derive(Default)]
+struct LowerEnvelope {
+    /// Apex positions of the parabolas on the envelope, left to right.
+    apex: Vec<usize>,
+    /// Their heights f(q).
+    height: Vec<i64>,
+    /// Where each one starts to be the lowest (the first from −∞).
+    from: Vec<f64>,
+    /// Index into the envelope for the next `arg_min` query (queries come in increasing x).
+    cursor: usize,
+}
+
+impl LowerEnvelope {
+    fn build(&mut self, len: usize, f: impl Fn(usize) -> Option<i64>) {
+        self.apex.clear();
+        self.height.clear();
+        self.from.clear();
+        self.cursor = 0;
+        for q in 0..len {
+            let Some(fq) = f(q) else { continue };
+            while let Some(&p) = self.apex.last() {
+                let fp = *self.height.last().expect("same length");
+                // Where the parabola at q gets lower than the one at p.
+                let cross = ((fq + (q * q) as i64) - (fp + (p * p) as i64)) as f64 / (2 * (q - p)) as f64;
+                if cross <= *self.from.last().expect("same length") {
+                    self.apex.pop();
+                    self.height.pop();
+                    self.from.pop();
+                } else {
+                    self.apex.push(q);
+                    self.height.push(fq);
+                    self.from.push(cross);
+                    break;
+                }
+            }
+            if self.apex.is_empty() {
+                self.apex.push(q);
+                self.height.push(fq);
+                self.from.push(f64::NEG_INFINITY);
+            }
         }
     }
-    for v in (0..height).rev() {
-        for u in (0..width).rev() {
-            relax(u, v, &[p + 1, p, p - 1, 1]);
+
+    /// The apex whose parabola is lowest at `x`; calls must come with increasing `x`.
+    fn arg_min(&mut self, x: usize) -> Option<usize> {
+        if self.apex.is_empty() {
+            return None;
         }
-        for u in 0..width {
-            relax(u, v, &[-1]);
+        while self.cursor + 1 < self.apex.len() && self.from[self.cursor + 1] <= x as f64 {
+            self.cursor += 1;
         }
+        Some(self.apex[self.cursor])
     }
-    (0..width * height)
-        .map(|i| {
-            let c = (i / width + 1) * pw + i % width + 1;
-            (su[c] != NONE).then(|| (su[c] as u32, sv[c] as u32))
-        })
-        .collect()
 }
 
 /// The contact depth seen by the skirt: per contact-boundary pixel, the mean depth of the
@@ -204,70 +272,93 @@ pub fn nearest_seed(seeds: &[bool], width: usize, height: usize) -> Vec<Option<(
 /// boundary pixel's depth out along its own ray. NaN away from the boundary.
 pub fn smoothed_boundary_depth(contact_depth: &[f64], width: usize, height: usize, half: usize) -> Vec<f64> {
     let in_contact = |u: usize, v: usize| contact_depth[v * width + u].is_finite();
-    let mut sum = vec![0.0; width * height];
-    let mut count = vec![0.0; width * height];
-    for v in 0..height {
-        for u in 0..width {
-            if !in_contact(u, v) {
-                continue;
-            }
-            let boundary = u == 0
+    let is_boundary = |u: usize, v: usize| {
+        in_contact(u, v)
+            && (u == 0
                 || v == 0
                 || u + 1 == width
                 || v + 1 == height
                 || !in_contact(u - 1, v)
                 || !in_contact(u + 1, v)
                 || !in_contact(u, v - 1)
-                || !in_contact(u, v + 1);
-            if boundary {
-                sum[v * width + u] = contact_depth[v * width + u];
-                count[v * width + u] = 1.0;
-            }
+                || !in_contact(u, v + 1))
+    };
+    let mut boundary = vec![false; width * height];
+    boundary.par_chunks_mut(width).enumerate().for_each(|(v, row)| {
+        for (u, b) in row.iter_mut().enumerate() {
+            *b = is_boundary(u, v);
         }
-    }
-    let is_boundary: Vec<bool> = count.iter().map(|&c| c > 0.0).collect();
-    box_sum(&mut sum, width, height, half);
-    box_sum(&mut count, width, height, half);
-    (0..width * height).map(|i| if is_boundary[i] { sum[i] / count[i] } else { f64::NAN }).collect()
+    });
+    let mut sum: Vec<f64> = (0..width * height).map(|i| if boundary[i] { contact_depth[i] } else { 0.0 }).collect();
+    let mut count: Vec<f64> = boundary.iter().map(|&b| f64::from(u8::from(b))).collect();
+    rayon::join(|| box_sum(&mut sum, width, half), || box_sum(&mut count, width, half));
+    (0..width * height).map(|i| if boundary[i] { sum[i] / count[i] } else { f64::NAN }).collect()
 }
 
 /// Mean over a square window of ±`half` pixels (clipped at the grid's edges), applied twice: a
 /// smoothing close to a Gaussian of σ ≈ 0.8·half pixels.
 pub fn box_blur_twice(values: &mut [f64], width: usize, height: usize, half: usize) {
-    let mut count = vec![1.0; width * height];
-    box_sum(&mut count, width, height, half);
+    // Samples in the clipped window along one axis.
+    let span = |i: usize, len: usize| ((i + half + 1).min(len) - i.saturating_sub(half)) as f64;
+    let row_span: Vec<f64> = (0..width).map(|u| span(u, width)).collect();
     for _ in 0..2 {
-        box_sum(values, width, height, half);
-        for (v, c) in values.iter_mut().zip(&count) {
-            *v /= c;
-        }
+        box_sum(values, width, half);
+        values.par_chunks_mut(width).enumerate().for_each(|(v, row)| {
+            let column_span = span(v, height);
+            for (x, s) in row.iter_mut().zip(&row_span) {
+                *x /= s * column_span;
+            }
+        });
     }
 }
 
-/// Sum over a square window of ±`half` pixels, in place (running sums, rows then columns).
-fn box_sum(values: &mut [f64], width: usize, height: usize, half: usize) {
-    let mut prefix = vec![0.0; width.max(height) + 1];
-    for row in values.chunks_mut(width) {
-        for (i, x) in row.iter().enumerate() {
-            prefix[i + 1] = prefix[i] + x;
-        }
-        for (i, x) in row.iter_mut().enumerate() {
-            *x = prefix[(i + half + 1).min(width)] - prefix[i.saturating_sub(half)];
-        }
+/// Sum over a square window of ±`half` pixels, in place: running sums along the rows (in
+/// parallel), then a running sum down the columns, a whole row at a time so that it vectorises.
+/// The column pass keeps only the last `half + 1` original rows: an image-sized buffer would come
+/// fresh from the system, page faults and all, for every frame.
+fn box_sum(values: &mut [f64], width: usize, half: usize) {
+    values.par_chunks_mut(width).for_each_init(Vec::new, |prefix, row| line_box_sum(row, half, prefix));
+    let height = values.len() / width;
+    let mut window = vec![0.0; width];
+    for row in values.chunks(width).take(half.min(height)) {
+        add_row(&mut window, row, 1.0);
     }
-    let mut sums = vec![0.0; width];
-    let mut columns = vec![0.0; (height + 1) * width];
+    // Original rows v − half ..= v, row r at slot r mod (half + 1).
+    let mut kept = vec![0.0; (half + 1) * width];
     for v in 0..height {
-        for u in 0..width {
-            sums[u] += values[v * width + u];
-            columns[(v + 1) * width + u] = sums[u];
+        if v + half < height {
+            add_row(&mut window, &values[(v + half) * width..(v + half + 1) * width], 1.0);
         }
+        let slot = (v % (half + 1)) * width;
+        if v > half {
+            // Row v − half − 1 leaves the window; its slot is the one row v now takes.
+            add_row(&mut window, &kept[slot..slot + width], -1.0);
+        }
+        let row = &mut values[v * width..(v + 1) * width];
+        kept[slot..slot + width].copy_from_slice(row);
+        row.copy_from_slice(&window);
     }
-    for v in 0..height {
-        let (lo, hi) = (v.saturating_sub(half), (v + half + 1).min(height));
-        for u in 0..width {
-            values[v * width + u] = columns[hi * width + u] - columns[lo * width + u];
-        }
+}
+
+fn add_row(sum: &mut [f64], row: &[f64], sign: f64) {
+    for (s, x) in sum.iter_mut().zip(row) {
+        *s += sign * x;
+    }
+}
+
+/// Sum over ±`half` samples along one line, in place.
+fn line_box_sum(line: &mut [f64], half: usize, prefix: &mut Vec<f64>) {
+    prefix.clear();
+    prefix.push(0.0);
+    // The running sum stays in a register: reading it back from `prefix` chains every addition
+    // through a store and a load.
+    prefix.extend(line.iter().scan(0.0, |sum, x| {
+        *sum += x;
+        Some(*sum)
+    }));
+    let n = line.len();
+    for (i, x) in line.iter_mut().enumerate() {
+        *x = prefix[(i + half + 1).min(n)] - prefix[i.saturating_sub(half)];
     }
 }
 
@@ -316,7 +407,7 @@ mod tests {
     }
 
     #[test]
-    fn nearest_seed_is_close_to_exact() {
+    fn nearest_seed_is_exact() {
         let (w, h) = (40, 30);
         let mut seeds = vec![false; w * h];
         for &(u, v) in &[(3, 4), (30, 20), (15, 29), (39, 0)] {
@@ -331,9 +422,27 @@ mod tests {
                     .iter()
                     .map(|&(a, b): &(i32, i32)| ((u as f64 - a as f64).powi(2) + (v as f64 - b as f64).powi(2)).sqrt())
                     .fold(f64::MAX, f64::min);
-                assert!(got - exact < 1.0, "({u},{v}) {got} vs {exact}");
+                assert!((got - exact).abs() < 1e-12, "({u},{v}) {got} vs {exact}");
             }
         }
+    }
+
+    #[test]
+    fn nearest_seed_is_exact_on_scattered_seeds() {
+        let (w, h) = (37, 23);
+        let seeds: Vec<bool> = (0..w * h).map(|i| (i * 2654435761usize) % 97 < 5).collect();
+        let seed_at: Vec<(usize, usize)> = (0..w * h).filter(|&i| seeds[i]).map(|i| (i % w, i / w)).collect();
+        let near = nearest_seed(&seeds, w, h);
+        let d2 = |u: usize, v: usize, (a, b): (usize, usize)| (u.abs_diff(a).pow(2) + v.abs_diff(b).pow(2)) as u64;
+        for v in 0..h {
+            for u in 0..w {
+                let (su, sv) = near[v * w + u].unwrap();
+                assert!(seeds[sv as usize * w + su as usize], "({u},{v}) points at a non-seed");
+                let exact = seed_at.iter().map(|&s| d2(u, v, s)).min().unwrap();
+                assert_eq!(d2(u, v, (su as usize, sv as usize)), exact, "({u},{v})");
+            }
+        }
+        assert!(nearest_seed(&vec![false; w * h], w, h).iter().all(Option::is_none));
     }
 
     #[test]
@@ -350,6 +459,26 @@ mod tests {
         assert!(edge[2 * w + 2].is_finite() && edge[0].is_nan());
         // Along the top edge the mean of neighbours 1, 3, 1 or 3, 1, 3 (and the row below's ends).
         assert!(edge[2 * w + 4] > 1.0 && edge[2 * w + 4] < 3.0);
+    }
+
+    #[test]
+    fn box_sum_matches_brute_force() {
+        for (w, h, half) in [(13, 9, 3), (5, 11, 4), (7, 3, 5), (1, 6, 2)] {
+            let values: Vec<f64> = (0..w * h).map(|i| ((i * 7919) % 101) as f64 - 50.0).collect();
+            let mut fast = values.clone();
+            box_sum(&mut fast, w, half);
+            for v in 0..h {
+                for u in 0..w {
+                    let mut sum = 0.0;
+                    for vv in v.saturating_sub(half)..=(v + half).min(h - 1) {
+                        for uu in u.saturating_sub(half)..=(u + half).min(w - 1) {
+                            sum += values[vv * w + uu];
+                        }
+                    }
+                    assert!((fast[v * w + u] - sum).abs() < 1e-9, "{w}x{h}±{half} at ({u},{v})");
+                }
+            }
+        }
     }
 
     #[test]
