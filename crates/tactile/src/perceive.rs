@@ -172,6 +172,10 @@ pub struct Perceiver {
     config: PerceptionConfig,
     directions: DirectionMap,
     reference: RadialDepth,
+    /// When the reference is one radius wherever it has a reading (the calibration's sphere):
+    /// that radius and the pixels with a reading, 64 to a word, so that a frame's scan reads
+    /// only the frame.
+    uniform_reference: Option<(f32, Vec<u64>)>,
 }
 
 /// One-shot perception of a radial depth image; build a [`Perceiver`] to process many frames.
@@ -200,6 +204,7 @@ impl Perceiver {
             calibration: calibration.clone(),
             config,
             directions: calibration.direction_map(),
+            uniform_reference: uniform(&calibration.reference_depth()),
             reference: calibration.reference_depth(),
         })
     }
@@ -207,6 +212,7 @@ impl Perceiver {
     /// Replaces the reference with a measured undeformed frame (NaN where it has no reading).
     pub fn with_reference(mut self, reference: RadialDepth) -> Result<Self, PerceptionError> {
         self.calibration.check_size(reference.width(), reference.height(), "reference depth")?;
+        self.uniform_reference = uniform(&reference);
         self.reference = reference;
         Ok(self)
     }
@@ -222,8 +228,11 @@ impl Perceiver {
     /// Perception of one radial depth image of this sensor.
     pub fn perceive_depth(&self, depth: &RadialDepth) -> Result<Perception, PerceptionError> {
         self.calibration.check_size(depth.width(), depth.height(), "radial depth")?;
-        let candidates = Candidates::scan(depth.r_m(), self.reference.r_m(), self.threshold())
-            .map_err(|i| self.bad_depth(depth, i))?;
+        let candidates = match &self.uniform_reference {
+            Some((r0, known)) => Candidates::scan_uniform(depth.r_m(), *r0, known, self.threshold()),
+            None => Candidates::scan(depth.r_m(), self.reference.r_m(), self.threshold()),
+        }
+        .map_err(|i| self.bad_depth(depth, i))?;
         let chosen = candidates.sample(&self.config);
         let width = depth.width() as usize;
         let (r, r0, dirs) = (depth.r_m(), self.reference.r_m(), self.directions.as_slice());
@@ -429,15 +438,29 @@ impl Candidates {
     /// either is NaN. `Err(index)` for a negative r, or an infinite one where r₀ is known (the
     /// check rides on δ: δ < −1 m is no gel).
     fn scan(r: &[f32], r0: &[f32], threshold: f32) -> Result<Self, usize> {
+        Self::scan_words(r, |w, rs| classify_word(rs, &r0[w * 64..(w * 64 + 64).min(r0.len())], threshold))
+    }
+
+    /// [`Self::scan`] against a reference that is `r0` at the pixels whose bit is set in `known`
+    /// and has no reading elsewhere: the same classification from a pass over `r` alone.
+    fn scan_uniform(r: &[f32], r0: f32, known: &[u64], threshold: f32) -> Result<Self, usize> {
+        Self::scan_words(r, |w, rs| {
+            let [deformed, undeformed, bad] = classify_word_uniform(rs, r0, threshold);
+            [deformed & known[w], undeformed & known[w], bad & known[w]]
+        })
+    }
+
+    /// Collects the per-word masks `[deformed, undeformed, bad]` of `classify(word, values)`.
+    fn scan_words(r: &[f32], mut classify: impl FnMut(usize, &[f32]) -> [u64; 3]) -> Result<Self, usize> {
         let words = r.len().div_ceil(64);
         let mut deformed = Vec::new();
         let mut undeformed_masks = Vec::with_capacity(words);
         let mut undeformed_before = Vec::with_capacity(words);
         let mut undeformed_count = 0usize;
-        for (w, (rs, r0s)) in r.chunks(64).zip(r0.chunks(64)).enumerate() {
-            let (mut def, und, bad) = classify_word(rs, r0s, threshold);
-            if bad {
-                return Err(w * 64 + rs.iter().position(|ri| ri.is_infinite()).unwrap_or(0));
+        for (w, rs) in r.chunks(64).enumerate() {
+            let [mut def, und, bad] = classify(w, rs);
+            if bad != 0 {
+                return Err(w * 64 + bad.trailing_zeros() as usize);
             }
             while def != 0 {
                 let j = def.trailing_zeros();
@@ -576,30 +599,41 @@ fn merge_sorted(a: &[u32], b: &[u32]) -> Vec<u32> {
     out
 }
 
-/// Bit masks of the deformed (δ > threshold) and undeformed (δ ≤ threshold) points among up to 64,
-/// and whether any δ is below −1 m (an infinite r). Written as byte arrays packed eight at a time so
-/// that the compiler vectorises it.
-fn classify_word(r: &[f32], r0: &[f32], threshold: f32) -> (u64, u64, bool) {
+/// Bit masks of the deformed (δ > threshold), undeformed (δ ≤ threshold) and impossible
+/// (δ < −1 m: an infinite r) points among up to 64. Written as byte arrays packed eight at a time
+/// so that the compiler vectorises it.
+fn classify_word(r: &[f32], r0: &[f32], threshold: f32) -> [u64; 3] {
     if let (Ok(r), Ok(r0)) = (<&[f32; 64]>::try_from(r), <&[f32; 64]>::try_from(r0)) {
-        return classify_full_word(r, r0, threshold);
+        return classify_full_word(r, |j| r0[j], threshold);
     }
     let mut padded = ([f32::NAN; 64], [f32::NAN; 64]);
     padded.0[..r.len()].copy_from_slice(r);
     padded.1[..r0.len()].copy_from_slice(r0);
-    classify_full_word(&padded.0, &padded.1, threshold)
+    classify_full_word(&padded.0, |j| padded.1[j], threshold)
 }
 
-fn classify_full_word(r: &[f32; 64], r0: &[f32; 64], threshold: f32) -> (u64, u64, bool) {
+/// [`classify_word`] against the same reference radius `r0` for every point.
+fn classify_word_uniform(r: &[f32], r0: f32, threshold: f32) -> [u64; 3] {
+    if let Ok(r) = <&[f32; 64]>::try_from(r) {
+        return classify_full_word(r, |_| r0, threshold);
+    }
+    let mut padded = [f32::NAN; 64];
+    padded[..r.len()].copy_from_slice(r);
+    classify_full_word(&padded, |_| r0, threshold)
+}
+
+#[inline(always)]
+fn classify_full_word(r: &[f32; 64], r0: impl Fn(usize) -> f32, threshold: f32) -> [u64; 3] {
     let mut deformed = [0u8; 64];
     let mut undeformed = [0u8; 64];
-    let mut bad = 0u8;
+    let mut bad = [0u8; 64];
     for j in 0..64 {
-        let delta = r0[j] - r[j];
+        let delta = r0(j) - r[j];
         deformed[j] = u8::from(delta > threshold);
         undeformed[j] = u8::from(delta <= threshold);
-        bad |= u8::from(delta < -1.0);
+        bad[j] = u8::from(delta < -1.0);
     }
-    (pack_bits(&deformed), pack_bits(&undeformed), bad != 0)
+    [pack_bits(&deformed), pack_bits(&undeformed), pack_bits(&bad)]
 }
 
 /// Bit j of the result is byte j (0 or 1) of `bytes`.
@@ -610,6 +644,21 @@ fn pack_bits(bytes: &[u8; 64]) -> u64 {
         mask |= (word.wrapping_mul(0x0102_0408_1020_4080) >> 56) << (8 * k);
     }
     mask
+}
+
+/// The radius of a reference that has one value wherever it has a reading, and the mask of the
+/// pixels with a reading (bit j of word w for pixel 64·w + j); `None` for any other reference.
+fn uniform(reference: &RadialDepth) -> Option<(f32, Vec<u64>)> {
+    let r0 = reference.r_m();
+    let value = *r0.iter().find(|r| r.is_finite())?;
+    if r0.iter().any(|r| r.is_finite() && r.to_bits() != value.to_bits()) {
+        return None;
+    }
+    let known = r0
+        .chunks(64)
+        .map(|word| word.iter().enumerate().fold(0u64, |m, (j, r)| m | (u64::from(r.is_finite()) << j)))
+        .collect();
+    Some((value, known))
 }
 
 /// A unit vector's angle to another, ignoring sign (for axes), radians.
