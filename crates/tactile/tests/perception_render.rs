@@ -1,25 +1,30 @@
 //! Perception on presses rendered by `pinch-sim` (the physically modelled gel), against the
 //! renderer's ground truth.
 //!
-//! Scenes: 1–4 catalogue objects lying flat on the gel (object z along the gel normal at its
-//! contact, random yaw), each pressed 3.5–5.5 mm (geometric overlap) at a random point of the cap
-//! θ ≤ 45°; a scene is kept only when the rendered contacts (mask regions) of every two objects
-//! are at least 2 mm apart. Ground truth per object: the centroid of the gel points of its contact
-//! pixels that are deformed beyond the threshold (what its cluster should hold), and for elongated
-//! objects the object's long axis (local x) in the fingertip frame.
+//! Scenes: 1–4 catalogue objects lying flat on the gel (resting on the tangent plane at their
+//! contact: object z along the gel normal, random yaw, a pan-head screw tilted onto its head's
+//! bearing edge and its tip), each pressed 3.5–5.5 mm (geometric overlap) at a random point of
+//! the cap θ ≤ 60°; a scene is kept only when the rendered contacts (mask regions) of every two
+//! objects are at least 2 mm apart. Ground truth per object: the centroid of the gel points of its
+//! contact pixels that are deformed beyond the threshold (what its cluster should hold), and for
+//! elongated objects the object's long axis (local x) in the gel's tangent plane at the contact.
 //!
 //! `PINCH_PRESSES=N` changes the number of scenes (default 100, to keep `cargo test` short; the
 //! issue's check is `PINCH_PRESSES=500 cargo test --release -p pinch-tactile --test
 //! perception_render -- --nocapture`, which prints the figures).
 //!
-//! Measured on 500 scenes: 87.8 % right cluster counts (the paper's DBSCAN counts the pieces of a
-//! contact, and a pan-head screw or a paper clip lying flat on the curved gel often touches in
-//! two pieces more than eps apart, while the gel's skirts can join two deep presses); centroid
-//! error median 0.07 mm, 95.7 % within 0.5 mm; long axis of the capsule and the dowel pin within
-//! 1.2°, of screws up to 90° (a short screw's round head dominates its contact). The assertions
-//! below are floors under these figures.
+//! Measured on 500 scenes: 66.4 % right cluster counts, 94.3 % over the 246 scenes where every
+//! object's deformed region (δ > 3 mm) is one piece at DBSCAN's eps. The paper's DBSCAN counts
+//! the pieces of a contact: a resting screw presses in with its head and its tip, a paper clip or
+//! a washer with two stretches of wire, and nothing in the depth image tells them from two objects
+//! 2 mm apart (the bottleneck deformation between two pieces of one object, 1.9–3.0 mm, and
+//! between two objects, up to 2.5 mm, overlap; so do their gaps, 0.9–2.6 mm). Centroid error
+//! median 0.09 mm, 87 % within 0.5 mm. Long axis within 1.2° for the screws, the capsule and the
+//! dowel pin (the 43 of 66 single elongated objects seen as one cluster). The assertions below are
+//! floors under these figures.
 
 use nalgebra::{Isometry3, Point3, Rotation3, UnitQuaternion, Vector3};
+use pinch_sim::objects::Geometry;
 use pinch_sim::tactile::{PlacedObject, RenderOptions, TactileRender, press_to_depth, render};
 use pinch_tactile::dbscan::{DbscanParams, dbscan};
 use pinch_tactile::perceive::axis_angle_rad;
@@ -29,9 +34,13 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
 /// Fraction of scenes whose cluster count must equal the object count (measured: see the report).
-const MIN_RIGHT_COUNT: f64 = 0.85;
+const MIN_RIGHT_COUNT: f64 = 0.6;
+/// The same over the scenes where every object's deformed region is one piece at DBSCAN's eps.
+const MIN_RIGHT_COUNT_ONE_PIECE: f64 = 0.9;
 /// Fraction of correctly counted objects whose centroid must lie within 0.5 mm of the truth.
-const MIN_WITHIN_HALF_MM: f64 = 0.85;
+const MIN_WITHIN_HALF_MM: f64 = 0.8;
+/// The issue's bound on the long-axis error of elongated objects.
+const MAX_AXIS_ERROR_DEG: f64 = 5.0;
 
 /// Screws lying flat, the capsule and the dowel pin.
 const ELONGATED: [u8; 9] = [1, 2, 3, 4, 7, 8, 9, 11, 20];
@@ -41,12 +50,27 @@ struct Scene {
     render: TactileRender,
 }
 
-/// One object lying flat, pressed `depth_m` into the gel along direction `dir`.
+/// The tilt about the object's y axis at which it rests on a plane: 0, except for a pan-head
+/// screw, which rests on the bearing edge of its head and the crest at its tip, tip down by
+/// atan((head radius − major radius) / (bearing-face-to-tip distance)), 6–14° for the catalogue.
+fn resting_tilt_rad(label: u8) -> f64 {
+    let Ok(object) = pinch_sim::objects::object(label) else { return 0.0 };
+    match object.geometry {
+        Geometry::PanHeadScrew { thread, length_m, head_diameter_m, .. } => {
+            ((0.5 * head_diameter_m - thread.r_major) / (length_m - thread.depth)).atan()
+        }
+        _ => 0.0,
+    }
+}
+
+/// One object lying flat (resting on the tangent plane), pressed `depth_m` into the gel along
+/// direction `dir`.
 fn place(calib: &Calibration, label: u8, dir: &Vector3<f64>, yaw: f64, depth_m: f64) -> Option<PlacedObject> {
     let half_z = pinch_sim::objects::object(label).ok()?.half_extents_m[2];
+    let resting = UnitQuaternion::from_axis_angle(&Vector3::y_axis(), -resting_tilt_rad(label));
     let at_apex = Isometry3::from_parts(
         nalgebra::Translation3::new(0.0, 0.0, calib.radius_m() + half_z),
-        UnitQuaternion::from_axis_angle(&Vector3::z_axis(), yaw),
+        UnitQuaternion::from_axis_angle(&Vector3::z_axis(), yaw) * resting,
     );
     let pressed = press_to_depth(calib, &[PlacedObject { label, pose_tip: at_apex }], depth_m).ok()?;
     let tilt = Rotation3::rotation_between(&Vector3::z(), dir).unwrap_or_else(Rotation3::identity);
@@ -164,6 +188,7 @@ fn rendered_presses_are_counted_located_and_oriented() {
     let cases: usize = std::env::var("PINCH_PRESSES").ok().and_then(|s| s.parse().ok()).unwrap_or(100);
     let mut rng = ChaCha8Rng::seed_from_u64(2024);
     let (mut right_count, mut errors_mm, mut axis_errors_deg, mut rejected) = (0usize, Vec::new(), Vec::new(), 0usize);
+    let (mut one_piece_scenes, mut right_one_piece, mut single_elongated) = (0usize, 0usize, 0usize);
     let mut failures = Vec::new();
     let mut case = 0;
     while case < cases {
@@ -174,22 +199,30 @@ fn rendered_presses_are_counted_located_and_oriented() {
             continue;
         };
         let p = perceiver.perceive_depth(&scene.render.depth).unwrap();
+        let owner = deformed_owner(&calib, &scene.render, config.deformation_threshold_m as f32);
+        let one_piece = (0..count).all(|k| {
+            let region = gel_points(scene.render.depth.r_m(), &map, |i| owner[i] as usize == k + 1);
+            dbscan(&region, &DbscanParams { eps_m: config.dbscan.eps_m, min_samples: 1 }).unwrap().cluster_count == 1
+        });
+        one_piece_scenes += usize::from(one_piece);
+        single_elongated += usize::from(count == 1 && ELONGATED.contains(&scene.objects[0].label));
         if p.clusters.len() == count {
             right_count += 1;
+            right_one_piece += usize::from(one_piece);
         } else {
             let labels: Vec<u8> = scene.objects.iter().map(|o| o.label).collect();
             let sizes: Vec<usize> = p.clusters.iter().map(|c| c.point_count()).collect();
             failures.push(format!(
-                "case {case}: objects {labels:?}, {} clusters {sizes:?}, {} DBSCAN",
+                "case {case}: objects {labels:?}, {} clusters {sizes:?}, {} DBSCAN{}",
                 p.clusters.len(),
-                p.dbscan_cluster_count
+                p.dbscan_cluster_count,
+                if one_piece { "" } else { " (an object deformed in pieces)" }
             ));
         }
         if p.clusters.len() != count {
             case += 1;
             continue;
         }
-        let owner = deformed_owner(&calib, &scene.render, config.deformation_threshold_m as f32);
         let matched = match_clusters(&p, &scene.render.mask, count);
         for (k, m) in matched.iter().enumerate() {
             let Some(c) = m else { continue };
@@ -201,9 +234,14 @@ fn rendered_presses_are_counted_located_and_oriented() {
             let cluster = &p.clusters[*c];
             errors_mm.push((cluster.centroid_m.coords - centre).norm() * 1e3);
 
-            if count == 1 && ELONGATED.contains(&scene.objects[k].label) {
-                let axis = scene.objects[k].pose_tip.rotation * Vector3::x();
-                axis_errors_deg.push((scene.objects[k].label, axis_angle_rad(&cluster.axes[0], &axis).to_degrees()));
+            if ELONGATED.contains(&scene.objects[k].label) && count == 1 {
+                // The sensor sees the axis in the gel's tangent plane at the contact; a resting
+                // screw's tilt out of that plane is not in its contact.
+                let normal = cluster.centroid_m.coords.normalize();
+                let in_plane = |a: Vector3<f64>| a - normal * a.dot(&normal);
+                let axis = in_plane(scene.objects[k].pose_tip.rotation * Vector3::x());
+                let error = axis_angle_rad(&in_plane(cluster.axes[0]), &axis).to_degrees();
+                axis_errors_deg.push((scene.objects[k].label, error));
             }
         }
         case += 1;
@@ -215,9 +253,10 @@ fn rendered_presses_are_counted_located_and_oriented() {
         |labels: &[u8]| axis_errors_deg.iter().filter(|a| labels.contains(&a.0)).map(|a| a.1).fold(0.0, f64::max);
     let (capsule_pin_deg, screw_deg) = (smooth_axis(&[11, 20]), smooth_axis(&[1, 2, 3, 4, 7, 8, 9]));
     eprintln!(
-        "{right_count}/{cases} right cluster counts ({rejected} scenes rejected for contacts closer than 2 mm); \
+        "{right_count}/{cases} right cluster counts ({rejected} scenes rejected for contacts closer than 2 mm), \
+         {right_one_piece}/{one_piece_scenes} where every object's deformed region is one piece; \
          centroid error over {} objects: median {:.3} mm, p90 {:.3} mm, p99 {:.3} mm, max {:.3} mm, {:.1} % within 0.5 mm; \
-         long-axis error: capsule and dowel pin max {capsule_pin_deg:.2}°, screws max {screw_deg:.2}° ({} single elongated objects)",
+         long-axis error: capsule and dowel pin max {capsule_pin_deg:.2}°, screws max {screw_deg:.2}° (the {} of {single_elongated} single elongated objects seen as one cluster)",
         errors_mm.len(),
         quantile(0.5),
         quantile(0.9),
@@ -238,6 +277,9 @@ fn rendered_presses_are_counted_located_and_oriented() {
     );
     assert!(quantile(0.5) <= 0.2, "median centroid error {:.3} mm", quantile(0.5));
     assert!(within_half_mm >= MIN_WITHIN_HALF_MM, "{:.1} % of centroids within 0.5 mm", 100.0 * within_half_mm);
+    let one_piece_rate = right_one_piece as f64 / one_piece_scenes.max(1) as f64;
+    assert!(one_piece_rate >= MIN_RIGHT_COUNT_ONE_PIECE, "{right_one_piece}/{one_piece_scenes} one-piece scenes");
     assert!(cases < 40 || !axis_errors_deg.is_empty());
-    assert!(capsule_pin_deg <= 5.0, "capsule / dowel pin axis off by up to {capsule_pin_deg:.2}°");
+    assert!(capsule_pin_deg <= MAX_AXIS_ERROR_DEG, "capsule / dowel pin axis off by up to {capsule_pin_deg:.2}°");
+    assert!(screw_deg <= MAX_AXIS_ERROR_DEG, "screw axis off by up to {screw_deg:.2}°");
 }
