@@ -597,6 +597,67 @@ impl TactileRenderer {
         })
     }
 
+    /// The gel's displacement over `area` before smoothing: the contact depth inside the
+    /// contacts, the skirt of the nearest contact-boundary point outside (module docs of
+    /// [`GelModel`], steps 1–3).
+    fn skirt(&self, area: Rect, contact_depth: &[f64], contact_radius: &[f64], gel: &GelModel) -> Vec<f64> {
+        let (aw, ah) = (area.width(), area.height());
+        let seeds: Vec<bool> = contact_depth.iter().map(|d| d.is_finite()).collect();
+        let nearest = gel::nearest_seed(&seeds, aw, ah);
+        let smoothing = (gel.edge_smoothing_m / self.pixel_pitch_m).round() as usize;
+        let edge_depth = gel::smoothed_boundary_depth(contact_depth, aw, ah, smoothing);
+        let (radius, width) = (self.calib.radius_m(), self.width);
+        let mut displacement = vec![0.0f64; aw * ah];
+        displacement.par_chunks_mut(aw).enumerate().for_each(|(row, out)| {
+            let v = area.v0 + row;
+            for (col, w) in out.iter_mut().enumerate() {
+                let a = row * aw + col;
+                let i = v * width + area.u0 + col;
+                *w = if contact_depth[a].is_finite() {
+                    contact_depth[a]
+                } else if let (true, Some((su, sv))) = (self.inside(i), nearest[a]) {
+                    let q = sv as usize * aw + su as usize;
+                    let seed_dir = &self.dirs[(area.v0 + sv as usize) * width + area.u0 + su as usize];
+                    let s = gel::surface_distance(radius, &self.dirs[i], seed_dir);
+                    gel.outside_contact(edge_depth[q], s, contact_radius[q])
+                } else {
+                    0.0
+                };
+            }
+        });
+        displacement
+    }
+
+    /// Where the body touches the gel (module docs of [`GelModel`], step 1); `None` when it only
+    /// grazes it (every overlap within the tracing tolerance).
+    fn body_contact(&self, hits: &Overlap, window: usize) -> Option<BodyContact> {
+        let deepest = hits
+            .overlap
+            .par_iter()
+            .enumerate()
+            .filter(|(_, o)| **o > 0.0)
+            // Ties go to the last pixel, as a sequential `max_by` does.
+            .max_by(|a, b| a.1.total_cmp(b.1).then(a.0.cmp(&b.0)))?
+            .0;
+        let positive = self.press_axis_overlap(hits, deepest);
+        let peak = gel::square_max_filter(&positive, hits.rect.width(), window);
+        let touches: Vec<bool> = positive.par_iter().zip(&peak).map(|(&o, &p)| o > HIT_EPS_M && o >= 0.5 * p).collect();
+        let rw = hits.rect.width();
+        let (count, touched) = touches
+            .par_chunks(rw)
+            .enumerate()
+            .filter_map(|(row, line)| {
+                let first = line.iter().position(|&t| t)?;
+                let last = line.iter().rposition(|&t| t).expect("a first one");
+                let (u0, v0) = (hits.rect.u0 + first, hits.rect.v0 + row);
+                let count = line.iter().filter(|&&t| t).count();
+                Some((count, Rect { u0, v0, u1: hits.rect.u0 + last + 1, v1: v0 + 1 }))
+            })
+            .reduce_with(|a, b| (a.0 + b.0, a.1.union(&b.1)))?;
+        let area = count as f64 * self.pixel_pitch_m * self.pixel_pitch_m;
+        Some(BodyContact { touches, touched, equivalent_radius_m: (area / std::f64::consts::PI).sqrt() })
+    }
+
     /// The overlap of each pixel's hit point measured along the body's press axis (the ray of
     /// its deepest pixel): how far the gel surface lies above the object there. This is the
     /// overlap Hertz's gap function describes; the radial overlap R − t underestimates it away
@@ -629,96 +690,19 @@ impl TactileRenderer {
     fn deform(&self, overlaps: &[Option<Overlap>], gel: &GelModel, depth: &mut [f32]) -> Option<Rect> {
         let pitch = self.pixel_pitch_m;
         let window = (gel.peak_window_m / pitch).ceil() as usize;
-        let mut region: Option<Rect> = None;
-        let mut contacts = Vec::new();
-        for (k, hits) in overlaps.iter().enumerate() {
-            let Some(hits) = hits else { continue };
-            let Some(deepest) = (0..hits.overlap.len())
-                .filter(|&j| hits.overlap[j] > 0.0)
-                .max_by(|&a, &b| hits.overlap[a].total_cmp(&hits.overlap[b]))
-            else {
-                continue;
-            };
-            let positive = self.press_axis_overlap(hits, deepest);
-            let peak = gel::square_max_filter(&positive, hits.rect.width(), window);
-            let contact: Vec<bool> = positive.iter().zip(&peak).map(|(&o, &p)| o > HIT_EPS_M && o >= 0.5 * p).collect();
-            let touching = contact.iter().filter(|&&c| c).count();
-            if touching == 0 {
-                // Overlaps of at most HIT_EPS_M: the body grazes the gel without pressing it.
-                continue;
-            }
-            let area = touching as f64 * pitch * pitch;
-            let rw = hits.rect.width();
-            let mut touched = Rect { u0: usize::MAX, v0: usize::MAX, u1: 0, v1: 0 };
-            for (j, _) in contact.iter().enumerate().filter(|(_, c)| **c) {
-                let (u, v) = (hits.rect.u0 + j % rw, hits.rect.v0 + j / rw);
-                touched = Rect {
-                    u0: touched.u0.min(u),
-                    v0: touched.v0.min(v),
-                    u1: touched.u1.max(u + 1),
-                    v1: touched.v1.max(v + 1),
-                };
-            }
-            contacts.push((k, contact, (area / std::f64::consts::PI).sqrt()));
-            region = Some(region.map_or(touched, |r| r.union(&touched)));
-        }
-        let region = region?;
+        let contacts: Vec<Option<BodyContact>> =
+            overlaps.iter().map(|hits| hits.as_ref().and_then(|hits| self.body_contact(hits, window))).collect();
+        let region = contacts.iter().flatten().map(|c| c.touched).reduce(|a, b| a.union(&b))?;
         let grow = (gel.skirt_range_m / pitch).ceil() as usize + 1;
         let area = region.grown(grow, self.width, self.height);
         let (aw, ah) = (area.width(), area.height());
-        let mut contact_depth = vec![f64::NAN; aw * ah];
-        let mut contact_radius = vec![0.0f64; aw * ah];
-        let mut floor = vec![f64::NAN; aw * ah];
-        for (k, hits) in overlaps.iter().enumerate() {
-            let Some(hits) = hits else { continue };
-            let contact = contacts.iter().find(|c| c.0 == k);
-            for v in hits.rect.v0.max(area.v0)..hits.rect.v1.min(area.v1) {
-                for u in hits.rect.u0.max(area.u0)..hits.rect.u1.min(area.u1) {
-                    let j = (v - hits.rect.v0) * hits.rect.width() + (u - hits.rect.u0);
-                    let o = hits.overlap[j];
-                    if o.is_nan() {
-                        continue;
-                    }
-                    let a = (v - area.v0) * aw + (u - area.u0);
-                    floor[a] = if floor[a].is_nan() { o } else { floor[a].max(o) };
-                    if let Some((_, c, a_eq)) = contact
-                        && c[j]
-                        && !(contact_depth[a] >= o)
-                    {
-                        contact_depth[a] = o;
-                        contact_radius[a] = *a_eq;
-                    }
-                }
-            }
-        }
-        let seeds: Vec<bool> = contact_depth.iter().map(|d| d.is_finite()).collect();
-        let nearest = gel::nearest_seed(&seeds, aw, ah);
-        let smoothing = (gel.edge_smoothing_m / pitch).round() as usize;
-        let edge_depth = gel::smoothed_boundary_depth(&contact_depth, aw, ah, smoothing);
-        let radius = self.calib.radius_m();
-        let width = self.width;
-        let mut displacement = vec![0.0f64; aw * ah];
-        displacement.par_chunks_mut(aw).enumerate().for_each(|(row, out)| {
-            let v = area.v0 + row;
-            for (col, w) in out.iter_mut().enumerate() {
-                let a = row * aw + col;
-                let i = v * width + area.u0 + col;
-                *w = if contact_depth[a].is_finite() {
-                    contact_depth[a]
-                } else if let (true, Some((su, sv))) = (self.inside(i), nearest[a]) {
-                    let q = sv as usize * aw + su as usize;
-                    let seed_dir = &self.dirs[(area.v0 + sv as usize) * width + area.u0 + su as usize];
-                    let s = gel::surface_distance(radius, &self.dirs[i], seed_dir);
-                    gel.outside_contact(edge_depth[q], s, contact_radius[q])
-                } else {
-                    0.0
-                };
-            }
-        });
+        let Gathered { contact_depth, contact_radius, floor } = gather(overlaps, &contacts, area);
+        let mut displacement = self.skirt(area, &contact_depth, &contact_radius, gel);
         let blur = (gel.skirt_blur_m / pitch).round() as usize;
-        if blur > 0 && !contacts.is_empty() {
+        if blur > 0 {
             gel::box_blur_twice(&mut displacement, aw, ah, blur);
         }
+        let (radius, width) = (self.calib.radius_m(), self.width);
         depth[area.v0 * width..area.v1 * width].par_chunks_mut(width).enumerate().for_each(|(row, out)| {
             let v = area.v0 + row;
             for u in area.u0..area.u1 {
@@ -868,6 +852,64 @@ impl TactileRenderer {
             },
         );
     }
+}
+
+/// One body's contact with the gel.
+struct BodyContact {
+    /// Per pixel of the body's footprint: whether the gel touches the body there.
+    touches: Vec<bool>,
+    /// The bounding rectangle of the touching pixels.
+    touched: Rect,
+    /// √(A/π) of the contact area A.
+    equivalent_radius_m: f64,
+}
+
+/// Per pixel of the deformed area: the contact depth and the equivalent contact radius of the
+/// deepest touching body (NaN and 0 outside every contact), and the deepest overlap of any body
+/// (NaN where no ray meets one), which the gel may not cross.
+struct Gathered {
+    contact_depth: Vec<f64>,
+    contact_radius: Vec<f64>,
+    floor: Vec<f64>,
+}
+
+fn gather(overlaps: &[Option<Overlap>], contacts: &[Option<BodyContact>], area: Rect) -> Gathered {
+    let aw = area.width();
+    let mut out = Gathered {
+        contact_depth: vec![f64::NAN; aw * area.height()],
+        contact_radius: vec![0.0; aw * area.height()],
+        floor: vec![f64::NAN; aw * area.height()],
+    };
+    let rows = out
+        .contact_depth
+        .par_chunks_mut(aw)
+        .zip(out.contact_radius.par_chunks_mut(aw))
+        .zip(out.floor.par_chunks_mut(aw));
+    rows.enumerate().for_each(|(row, ((depth, radius), floor))| {
+        let v = area.v0 + row;
+        for (hits, contact) in overlaps.iter().zip(contacts).filter_map(|(h, c)| Some((h.as_ref()?, c))) {
+            if !(hits.rect.v0..hits.rect.v1).contains(&v) {
+                continue;
+            }
+            for u in hits.rect.u0.max(area.u0)..hits.rect.u1.min(area.u1) {
+                let j = (v - hits.rect.v0) * hits.rect.width() + (u - hits.rect.u0);
+                let o = hits.overlap[j];
+                if o.is_nan() {
+                    continue;
+                }
+                let a = u - area.u0;
+                floor[a] = if floor[a].is_nan() { o } else { floor[a].max(o) };
+                if let Some(c) = contact
+                    && c.touches[j]
+                    && !(depth[a] >= o)
+                {
+                    depth[a] = o;
+                    radius[a] = c.equivalent_radius_m;
+                }
+            }
+        }
+    });
+    out
 }
 
 /// The pixels of a row that lie inside the image circle (finite `rho_rel`), if they form one run.
