@@ -112,6 +112,24 @@ fn a_short_run_records_legal_attempts_that_match_the_simulator_and_resumes() {
     let again =
         pinch(&["dataset", "from-run", "--run", dir.path().to_str().unwrap(), "--out", inhand.to_str().unwrap()]);
     assert!(!again.status.success() && stderr(&again).contains("already exists"), "{}", stderr(&again));
+
+    // Weighted 2× in a merge, as for fine-tuning; the merge is a complete dataset.
+    let mix = dir.path().join("mix");
+    let source = format!("{}:2", inhand.display());
+    let merged = pinch(&["dataset", "merge", "--out", mix.to_str().unwrap(), &source]);
+    assert!(merged.status.success(), "{}", stderr(&merged));
+    let mixed = pinch_core::dataset::DatasetLayout::new(&mix).read_manifest().unwrap();
+    assert_eq!(mixed.presses.len(), 2 * manifest.presses.len());
+    let stats = pinch(&["dataset", "stats", mix.to_str().unwrap()]);
+    assert!(stats.status.success(), "{}", stderr(&stats));
+    let bad = pinch(&[
+        "dataset",
+        "merge",
+        "--out",
+        dir.path().join("mix2").to_str().unwrap(),
+        &format!("{}:0", inhand.display()),
+    ]);
+    assert!(!bad.status.success() && stderr(&bad).contains("at least 1"), "{}", stderr(&bad));
 }
 
 #[test]

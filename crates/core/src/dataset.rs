@@ -17,6 +17,9 @@ use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 use thiserror::Error;
 
+pub mod merge;
+pub use merge::{MergeSource, MergeSummary, merge};
+
 pub const FORMAT: &str = "pinch-dataset/1";
 pub const MANIFEST_FILE: &str = "manifest.json";
 pub const PRESS_FILE: &str = "press.json";

@@ -1,8 +1,9 @@
-//! `pinch dataset generate|stats`: the tactile dataset of paper §III-E.1, in simulation.
+//! `pinch dataset generate|stats|from-run|merge`: the tactile dataset of paper §III-E.1, in
+//! simulation and from demonstration runs.
 
 use anyhow::Context;
 use indicatif::{ProgressBar, ProgressStyle};
-use pinch_core::dataset::{DatasetLayout, counts_per_label};
+use pinch_core::dataset::{DatasetLayout, MergeSource, counts_per_label, merge};
 use pinch_pipeline::harvest::harvest_run;
 use pinch_sim::dataset::{DatasetSpec, generate};
 use pinch_tactile::sensor::{read_depth_png_um, read_rgb_png};
@@ -54,6 +55,16 @@ enum DatasetCommand {
         #[arg(long)]
         calib: Option<PathBuf>,
     },
+    /// Merge datasets into a new one, e.g. generated presses with in-hand frames weighted 3×:
+    /// `pinch dataset merge --out mix data/base data/inhand:3`. Frames are hard-linked where
+    /// possible. The sources must share their sensors and calibration; press ids must not collide.
+    Merge {
+        #[arg(long)]
+        out: PathBuf,
+        /// Source datasets, each `DIR` or `DIR:COPIES` (its presses repeated COPIES times).
+        #[arg(required = true, value_parser = MergeSource::parse)]
+        sources: Vec<MergeSource>,
+    },
 }
 
 pub fn run(args: Args) -> anyhow::Result<()> {
@@ -90,6 +101,18 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                 summary.presses_per_label,
                 summary.without_frames,
                 summary.without_ground_truth
+            );
+            Ok(())
+        }
+        DatasetCommand::Merge { out, sources } => {
+            let summary = merge(&out, &sources).with_context(|| format!("--out {}", out.display()))?;
+            println!(
+                "{} presses ({} frames) in {}: {} files hard-linked, {} copied",
+                summary.presses,
+                summary.frames,
+                out.display(),
+                summary.linked,
+                summary.copied
             );
             Ok(())
         }
