@@ -247,40 +247,35 @@ impl Body {
         if t_start >= t_end {
             return Ok(None);
         }
-        // Over-relaxed sphere tracing (Keinert et al., "Enhanced Sphere Tracing", 2014): step ω
-        // times the distance bound s while consecutive unbounding spheres overlap, which keeps it
-        // from skipping a surface, and go back to the last safe point for one plain step when they
-        // do not or a step lands inside. ω adapts to the ray: with k = −ds/dt measured over the
-        // last step, ω = 1/k ∈ [1, 2] lands on a plane surface in one step. Thread flanks meet
-        // the rays at about 60° (k ≈ ½), where plain steps only halve the distance each time.
-        // A step that lands within the tolerance of a surface ends the trace.
-        const FIRST_RELAX: f64 = 1.6;
-        let (mut t, mut prev_s, mut prev_step, mut relax) = (t_start, 0.0f64, 0.0f64, FIRST_RELAX);
+        // Over-relaxed sphere tracing (Keinert et al., "Enhanced Sphere Tracing", 2014): step
+        // 1.6 times the distance bound while consecutive unbounding spheres overlap, which keeps
+        // it from skipping a surface; fall back to plain steps (from the last safe point) when
+        // they do not, when a step lands inside, or when it overshoots the end of the interval
+        // (the stretch it jumped is not yet known to be empty).
+        const RELAX: f64 = 1.6;
+        let (mut t, mut prev_s, mut prev_step) = (t_start, 0.0f64, 0.0f64);
+        let mut relax = RELAX;
         for step in 0..MAX_STEPS {
+            if t > t_end {
+                if relax > 1.0 && prev_step > 0.0 && t - prev_step * (1.0 - 1.0 / relax) <= t_end {
+                    t -= prev_step * (1.0 - 1.0 / relax);
+                    (relax, prev_step) = (1.0, 0.0);
+                    continue;
+                }
+                return Ok(None);
+            }
             let s = self.sdf_tip(&(d * t));
-            let relaxed = relax > 1.0 && prev_step > 0.0;
-            if relaxed && (s < -HIT_EPS_M || (s >= HIT_EPS_M && s + prev_s < prev_step)) {
-                t -= prev_step - prev_s;
-                (prev_step, relax) = (0.0, 1.0);
+            if relax > 1.0 && prev_step > 0.0 && (s < 0.0 || s + prev_s < prev_step) {
+                t -= prev_step * (1.0 - 1.0 / relax);
+                (relax, prev_step) = (1.0, 0.0);
                 continue;
             }
             if s < HIT_EPS_M {
                 return if s < -HIT_EPS_M && step == 0 && t == 0.0 { Err(()) } else { Ok(Some(t)) };
             }
-            relax = match prev_step > 0.0 {
-                true if prev_s - s > 0.0 => (prev_step / (prev_s - s)).clamp(1.0, 2.0),
-                true => 2.0,
-                false => 1.0,
-            };
-            if step == 0 {
-                relax = FIRST_RELAX;
-            }
             prev_s = s;
             prev_step = s * relax;
             t += prev_step;
-            if t > t_end {
-                return Ok(None);
-            }
         }
         Ok(None)
     }
@@ -1108,6 +1103,21 @@ mod tests {
         let centre = out.rgb.pixel(320, 320);
         assert!(centre.iter().all(|&c| c > 180), "{centre:?}");
         assert_eq!(out.rgb.pixel(0, 0), [0, 0, 0]);
+    }
+
+    #[test]
+    fn a_relaxed_step_past_the_end_of_the_interval_does_not_skip_a_surface() {
+        // A 4 mm sphere 20 mm up the z axis, seen along a ray 0.15 rad off it: the trace starts
+        // at the box face (t = 16.18 mm, 0.67 mm from the sphere), whose relaxed step ends at
+        // 17.26 mm, past both the surface (17.117 mm) and the end of the interval (17.2 mm).
+        let (c, rho, a) = (0.020, 0.004, 0.15f64);
+        let pose = Isometry3::translation(0.0, 0.0, c);
+        let body = Body::new(0, &Indenter::Sphere { radius_m: rho }, &pose).unwrap();
+        let d = Vector3::new(a.sin(), 0.0, a.cos());
+        let expected = c * a.cos() - (rho * rho - (c * a.sin()).powi(2)).sqrt();
+        let hit = body.trace(&d, 0.0172).unwrap().expect("the surface lies before the end");
+        assert!((hit - expected).abs() < 2e-6, "{hit} vs {expected}");
+        assert_eq!(body.trace(&d, 0.0170).unwrap(), None, "the surface lies past the end");
     }
 
     #[test]
