@@ -4,8 +4,8 @@
 //!
 //! Frame files are hard-linked where the file system allows it and copied otherwise, so a merge
 //! costs no space on one disk. Every source is read and checked before anything is written; the
-//! merge is built in `OUT.partial` and renamed to `OUT` at the end, so a failed merge never
-//! leaves a folder that loads as a dataset.
+//! merge is built in `OUT.partial` and renamed to `OUT` at the end (removed on a failure), so a
+//! failed merge never leaves a folder that loads as a dataset.
 
 use super::{DatasetError, DatasetLayout, FORMAT, Manifest, PressEntry};
 use std::path::{Path, PathBuf};
@@ -20,7 +20,8 @@ pub struct MergeSource {
 }
 
 impl MergeSource {
-    /// Parses `DIR` or `DIR:COPIES`.
+    /// Parses `DIR` or `DIR:COPIES`. A trailing `:digits` is always the copy count, so a folder
+    /// whose name ends in one is given as `DIR:1`.
     pub fn parse(text: &str) -> Result<Self, String> {
         let (dir, copies) = match text.rsplit_once(':') {
             Some((dir, n)) if !dir.is_empty() && n.chars().all(|c| c.is_ascii_digit()) && !n.is_empty() => {
@@ -61,17 +62,20 @@ pub fn merge(out: &Path, sources: &[MergeSource]) -> Result<MergeSummary, Datase
         other.check_compatible(reference)?;
     }
     let entries = merged_entries(sources, &loaded)?;
-    let partial = out.with_extension("partial");
+    let name = out.file_name().ok_or_else(|| invalid(out, "has no folder name".into()))?;
+    let partial = out.with_file_name(format!("{}.partial", name.to_string_lossy()));
     if partial.exists() {
         std::fs::remove_dir_all(&partial).map_err(|source| DatasetError::Io { path: partial.clone(), source })?;
     }
-    let written = write_merge(&partial, sources, reference, &entries);
+    let written = write_merge(&partial, sources, reference, &entries).and_then(|summary| {
+        std::fs::rename(&partial, out)
+            .map(|()| summary)
+            .map_err(|source| DatasetError::Io { path: out.to_owned(), source })
+    });
     if written.is_err() {
         let _ = std::fs::remove_dir_all(&partial);
     }
-    let summary = written?;
-    std::fs::rename(&partial, out).map_err(|source| DatasetError::Io { path: out.to_owned(), source })?;
-    Ok(summary)
+    written
 }
 
 fn write_merge(
@@ -81,6 +85,7 @@ fn write_merge(
     entries: &[(PressEntry, &Loaded, String)],
 ) -> Result<MergeSummary, DatasetError> {
     let mut summary = MergeSummary { presses: entries.len(), frames: 0, linked: 0, copied: 0 };
+    std::fs::create_dir_all(partial).map_err(|source| DatasetError::Io { path: partial.to_owned(), source })?;
     let target = DatasetLayout::new(partial);
     for (entry, from, source_id) in entries {
         summary.frames += entry.frames;
@@ -114,7 +119,15 @@ impl Loaded {
         if let Some(problem) = layout.check_files(&manifest).into_iter().next() {
             return Err(problem);
         }
-        let path = layout.root.join(&manifest.calibration);
+        let relative = Path::new(&manifest.calibration);
+        let plain = relative.components().all(|c| matches!(c, std::path::Component::Normal(_)));
+        if !plain || relative.components().count() != 1 {
+            return Err(DatasetError::Invalid {
+                path: layout.manifest(),
+                detail: format!("calibration `{}`: expected a file name in the dataset folder", manifest.calibration),
+            });
+        }
+        let path = layout.root.join(relative);
         let calibration = std::fs::read(&path).map_err(|source| DatasetError::Io { path, source })?;
         Ok(Self { layout, manifest, calibration })
     }
@@ -185,13 +198,20 @@ fn copy_press(
     to.finish_press(&meta)
 }
 
+/// Hard-links `from` at `to`, or copies it where links are not possible (another file system).
+/// An existing `to` is an error: two presses whose ids differ only in case on a case-insensitive
+/// file system.
 fn link_or_copy(from: &Path, to: &Path, summary: &mut MergeSummary) -> Result<(), DatasetError> {
-    if std::fs::hard_link(from, to).is_ok() {
-        summary.linked += 1;
-        return Ok(());
+    match std::fs::hard_link(from, to) {
+        Ok(()) => summary.linked += 1,
+        Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => {
+            return Err(DatasetError::Io { path: to.to_owned(), source: e });
+        }
+        Err(_) => {
+            std::fs::copy(from, to).map_err(|source| DatasetError::Io { path: to.to_owned(), source })?;
+            summary.copied += 1;
+        }
     }
-    std::fs::copy(from, to).map_err(|source| DatasetError::Io { path: from.to_owned(), source })?;
-    summary.copied += 1;
     Ok(())
 }
 
@@ -217,6 +237,7 @@ mod tests {
             };
             layout.finish_press(&meta).unwrap();
         }
+        std::fs::create_dir_all(root).unwrap();
         std::fs::write(root.join("calibration.toml"), calibration).unwrap();
         let manifest = Manifest {
             format: FORMAT.into(),
@@ -268,8 +289,27 @@ mod tests {
         refused(&[one(&dir.path().join("missing"))], "manifest.json");
         std::fs::remove_file(DatasetLayout::new(&c).depth("q0", "right", 0)).unwrap();
         refused(&[one(&c)], "missing frame file");
+        let d = dir.path().join("d");
+        dataset(&d, &[("r0", 6)], "calib");
+        let layout = DatasetLayout::new(&d);
+        let mut manifest = layout.read_manifest().unwrap();
+        manifest.calibration = "../a/calibration.toml".into();
+        layout.write_manifest(&manifest).unwrap();
+        refused(&[one(&d)], "expected a file name in the dataset folder");
         std::fs::create_dir(&out).unwrap();
         assert!(merge(&out, &[one(&a)]).unwrap_err().to_string().contains("already exists"));
+    }
+
+    #[test]
+    fn a_source_without_presses_merges() {
+        let dir = tempfile::tempdir().unwrap();
+        let (empty, out) = (dir.path().join("empty"), dir.path().join("out.v2"));
+        dataset(&empty, &[], "calib");
+        let summary = merge(&out, &[MergeSource { dir: empty, copies: 2 }]).unwrap();
+        assert_eq!((summary.presses, summary.linked + summary.copied), (0, 1));
+        let layout = DatasetLayout::new(&out);
+        assert!(layout.check_files(&layout.read_manifest().unwrap()).is_empty());
+        assert!(!dir.path().join("out.v2.partial").exists());
     }
 
     #[test]
