@@ -646,17 +646,18 @@ fn pack_bits(bytes: &[u8; 64]) -> u64 {
     mask
 }
 
-/// The radius of a reference that has one value wherever it has a reading, and the mask of the
-/// pixels with a reading (bit j of word w for pixel 64·w + j); `None` for any other reference.
+/// The radius of a reference that has one value wherever it has a reading (is not NaN), and the
+/// mask of the pixels with a reading (bit j of word w for pixel 64·w + j); `None` for any other
+/// reference.
 fn uniform(reference: &RadialDepth) -> Option<(f32, Vec<u64>)> {
     let r0 = reference.r_m();
-    let value = *r0.iter().find(|r| r.is_finite())?;
-    if r0.iter().any(|r| r.is_finite() && r.to_bits() != value.to_bits()) {
+    let value = *r0.iter().find(|r| !r.is_nan())?;
+    if r0.iter().any(|r| !r.is_nan() && r.to_bits() != value.to_bits()) {
         return None;
     }
     let known = r0
         .chunks(64)
-        .map(|word| word.iter().enumerate().fold(0u64, |m, (j, r)| m | (u64::from(r.is_finite()) << j)))
+        .map(|word| word.iter().enumerate().fold(0u64, |m, (j, r)| m | (u64::from(!r.is_nan()) << j)))
         .collect();
     Some((value, known))
 }

@@ -52,7 +52,7 @@ struct Scene {
 
 /// The tilt about the object's y axis at which it rests on a plane: 0, except for a pan-head
 /// screw, which rests on the bearing edge of its head and the crest at its tip, tip down by
-/// atan((head radius − major radius) / (bearing-face-to-tip distance)), 6–14° for the catalogue.
+/// atan((head radius − major radius) / (bearing-face-to-tip distance)), 6–22° for the catalogue.
 fn resting_tilt_rad(label: u8) -> f64 {
     let Ok(object) = pinch_sim::objects::object(label) else { return 0.0 };
     match object.geometry {
