@@ -13,14 +13,14 @@
 //! issue's check is `PINCH_PRESSES=500 cargo test --release -p pinch-tactile --test
 //! perception_render -- --nocapture`, which prints the figures).
 //!
-//! Measured on 500 scenes: 66.4 % right cluster counts, 94.3 % over the 246 scenes where every
+//! Measured on 500 scenes: 68.0 % right cluster counts, 94.6 % over the 259 scenes where every
 //! object's deformed region (δ > 3 mm) is one piece at DBSCAN's eps. The paper's DBSCAN counts
 //! the pieces of a contact: a resting screw presses in with its head and its tip, a paper clip or
 //! a washer with two stretches of wire, and nothing in the depth image tells them from two objects
 //! 2 mm apart (the bottleneck deformation between two pieces of one object, 1.9–3.0 mm, and
 //! between two objects, up to 2.5 mm, overlap; so do their gaps, 0.9–2.6 mm). Centroid error
-//! median 0.09 mm, 87 % within 0.5 mm. Long axis within 1.2° for the screws, the capsule and the
-//! dowel pin (the 43 of 66 single elongated objects seen as one cluster). The assertions below are
+//! median 0.08 mm, 87 % within 0.5 mm. Long axis within 1° for the screws, the capsule and the
+//! dowel pin (the 34 of 59 single elongated objects seen as one cluster). The assertions below are
 //! floors under these figures.
 
 use nalgebra::{Isometry3, Point3, Rotation3, UnitQuaternion, Vector3};
