@@ -21,6 +21,14 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
     result
 }
 
+/// `dir/name.partial`: where a folder that must appear whole (a dataset) is built before it is
+/// renamed to `dir/name`. The suffix is appended, not swapped for an extension, so `mix.v2` and
+/// `mix.v3` are built apart.
+pub fn partial_sibling(path: &Path) -> PathBuf {
+    let name = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+    path.with_file_name(format!("{name}.partial"))
+}
+
 /// `dir/.name.<pid>.tmp`: hidden, in the same folder (so the rename stays on one file system),
 /// and distinct per process.
 fn temporary_sibling(path: &Path) -> PathBuf {
@@ -31,6 +39,12 @@ fn temporary_sibling(path: &Path) -> PathBuf {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn partial_siblings_keep_the_whole_name() {
+        assert_eq!(partial_sibling(Path::new("data/mix.v2")), Path::new("data/mix.v2.partial"));
+        assert_eq!(partial_sibling(Path::new("out")), Path::new("out.partial"));
+    }
 
     #[test]
     fn writes_and_replaces_without_leftovers() {

@@ -109,13 +109,17 @@ pub fn harvest_run(
         };
         return Err(HarvestError::Invalid { path: records.to_owned(), detail: detail.into() });
     }
-    let partial = out.with_extension("partial");
+    let partial = pinch_core::fs::partial_sibling(out);
     if partial.exists() {
         std::fs::remove_dir_all(&partial).map_err(|source| HarvestError::Io { path: partial.clone(), source })?;
     }
-    write_dataset(&partial, calib, &presses, records, &header.configuration)?;
-    std::fs::rename(&partial, out).map_err(|source| HarvestError::Io { path: out.to_owned(), source })?;
-    Ok(summary)
+    let written = write_dataset(&partial, calib, &presses, records, &header.configuration).and_then(|()| {
+        std::fs::rename(&partial, out).map_err(|source| HarvestError::Io { path: out.to_owned(), source })
+    });
+    if written.is_err() {
+        let _ = std::fs::remove_dir_all(&partial);
+    }
+    written.map(|()| summary)
 }
 
 /// The deepest gel indentation in a saved depth frame, metres.
@@ -320,7 +324,7 @@ mod tests {
         let out = dir.path().join("inhand");
         let err = harvest_run(&records, &out, &calib, Some(0..2), "a").unwrap_err().to_string();
         assert!(err.contains("attempt0001_left_depth_um.png"), "{err}");
-        assert!(!out.exists() && !out.with_extension("partial").exists());
+        assert!(!out.exists() && !pinch_core::fs::partial_sibling(&out).exists());
         let err = harvest_run(&records, &out, &calib, Some(2..3), "a").unwrap_err().to_string();
         assert!(err.contains("attempt0002_left_rgb.png") && err.contains("missing"), "{err}");
         assert!(!out.exists());

@@ -62,8 +62,10 @@ pub fn merge(out: &Path, sources: &[MergeSource]) -> Result<MergeSummary, Datase
         other.check_compatible(reference)?;
     }
     let entries = merged_entries(sources, &loaded)?;
-    let name = out.file_name().ok_or_else(|| invalid(out, "has no folder name".into()))?;
-    let partial = out.with_file_name(format!("{}.partial", name.to_string_lossy()));
+    if out.file_name().is_none() {
+        return Err(invalid(out, "has no folder name".into()));
+    }
+    let partial = crate::fs::partial_sibling(out);
     if partial.exists() {
         std::fs::remove_dir_all(&partial).map_err(|source| DatasetError::Io { path: partial.clone(), source })?;
     }
@@ -266,7 +268,7 @@ mod tests {
         assert_eq!(ids, ["p0", "p1", "attempt0000_c0", "attempt0000_c1", "attempt0000_c2"]);
         assert_eq!(layout.read_press("attempt0000_c2").unwrap().label, 8);
         assert_eq!(std::fs::read(layout.rgb("attempt0000_c1", "right", 0)).unwrap(), b"rgb attempt0000");
-        assert!(!out.with_extension("partial").exists());
+        assert!(!crate::fs::partial_sibling(&out).exists());
     }
 
     #[test]
@@ -281,7 +283,7 @@ mod tests {
         let refused = |sources: &[MergeSource], needle: &str| {
             let err = merge(&out, sources).unwrap_err().to_string();
             assert!(err.contains(needle), "{err}");
-            assert!(!out.exists() && !out.with_extension("partial").exists());
+            assert!(!out.exists() && !crate::fs::partial_sibling(&out).exists());
         };
         refused(&[one(&a), one(&b)], "press id `p0` is also in");
         refused(&[one(&a), one(&c)], "calibration file differs");
