@@ -29,6 +29,29 @@ pub fn partial_sibling(path: &Path) -> PathBuf {
     path.with_file_name(format!("{name}.partial"))
 }
 
+/// Builds a folder that must appear whole (a dataset): `build` writes into
+/// [`partial_sibling`]`(out)` (a stale one is removed first), which is renamed to `out` once
+/// `build` succeeds and removed when `build` or the rename fails. `io_error` names the path of a
+/// failed file-system call in the caller's error type.
+pub fn build_folder<T, E>(
+    out: &Path,
+    io_error: impl Fn(PathBuf, std::io::Error) -> E,
+    build: impl FnOnce(&Path) -> Result<T, E>,
+) -> Result<T, E> {
+    let partial = partial_sibling(out);
+    if partial.exists() {
+        std::fs::remove_dir_all(&partial).map_err(|e| io_error(partial.clone(), e))?;
+    }
+    let built = build(&partial).and_then(|value| {
+        std::fs::rename(&partial, out).map_err(|e| io_error(out.to_owned(), e))?;
+        Ok(value)
+    });
+    if built.is_err() {
+        let _ = std::fs::remove_dir_all(&partial);
+    }
+    built
+}
+
 /// `dir/.name.<pid>.tmp`: hidden, in the same folder (so the rename stays on one file system),
 /// and distinct per process.
 fn temporary_sibling(path: &Path) -> PathBuf {
@@ -39,6 +62,27 @@ fn temporary_sibling(path: &Path) -> PathBuf {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_folder_appears_whole_or_not_at_all() {
+        let dir = tempfile::tempdir().unwrap();
+        let out = dir.path().join("set.v2");
+        let io = |path: PathBuf, e: std::io::Error| format!("{}: {e}", path.display());
+        let failed: Result<(), String> = build_folder(&out, io, |partial| {
+            std::fs::create_dir(partial).unwrap();
+            std::fs::write(partial.join("half"), b"x").unwrap();
+            Err("stopped".into())
+        });
+        assert_eq!(failed.unwrap_err(), "stopped");
+        assert!(!out.exists() && !partial_sibling(&out).exists());
+        let built = build_folder(&out, io, |partial| {
+            std::fs::create_dir(partial).unwrap();
+            std::fs::write(partial.join("whole"), b"x").map_err(|e| e.to_string())?;
+            Ok(7)
+        });
+        assert_eq!(built, Ok(7));
+        assert!(out.join("whole").is_file() && !partial_sibling(&out).exists());
+    }
 
     #[test]
     fn partial_siblings_keep_the_whole_name() {

@@ -109,17 +109,11 @@ pub fn harvest_run(
         };
         return Err(HarvestError::Invalid { path: records.to_owned(), detail: detail.into() });
     }
-    let partial = pinch_core::fs::partial_sibling(out);
-    if partial.exists() {
-        std::fs::remove_dir_all(&partial).map_err(|source| HarvestError::Io { path: partial.clone(), source })?;
-    }
-    let written = write_dataset(&partial, calib, &presses, records, &header.configuration).and_then(|()| {
-        std::fs::rename(&partial, out).map_err(|source| HarvestError::Io { path: out.to_owned(), source })
-    });
-    if written.is_err() {
-        let _ = std::fs::remove_dir_all(&partial);
-    }
-    written.map(|()| summary)
+    let io = |path, source| HarvestError::Io { path, source };
+    pinch_core::fs::build_folder(out, io, |partial| {
+        write_dataset(partial, calib, &presses, records, &header.configuration)
+    })?;
+    Ok(summary)
 }
 
 /// The deepest gel indentation in a saved depth frame, metres.

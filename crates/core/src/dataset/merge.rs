@@ -65,19 +65,8 @@ pub fn merge(out: &Path, sources: &[MergeSource]) -> Result<MergeSummary, Datase
     if out.file_name().is_none() {
         return Err(invalid(out, "has no folder name".into()));
     }
-    let partial = crate::fs::partial_sibling(out);
-    if partial.exists() {
-        std::fs::remove_dir_all(&partial).map_err(|source| DatasetError::Io { path: partial.clone(), source })?;
-    }
-    let written = write_merge(&partial, sources, reference, &entries).and_then(|summary| {
-        std::fs::rename(&partial, out)
-            .map(|()| summary)
-            .map_err(|source| DatasetError::Io { path: out.to_owned(), source })
-    });
-    if written.is_err() {
-        let _ = std::fs::remove_dir_all(&partial);
-    }
-    written
+    let io = |path, source| DatasetError::Io { path, source };
+    crate::fs::build_folder(out, io, |partial| write_merge(partial, sources, reference, &entries))
 }
 
 fn write_merge(
