@@ -256,18 +256,19 @@ impl Body {
         let (mut t, mut prev_s, mut prev_step) = (t_start, 0.0f64, 0.0f64);
         let mut relax = RELAX;
         for step in 0..MAX_STEPS {
+            let relaxed = relax > 1.0 && prev_step > 0.0;
+            // The end of the last plain step: the farthest point known to be outside the body.
+            let safe = t - prev_step * (1.0 - 1.0 / relax);
             if t > t_end {
-                if relax > 1.0 && prev_step > 0.0 && t - prev_step * (1.0 - 1.0 / relax) <= t_end {
-                    t -= prev_step * (1.0 - 1.0 / relax);
-                    (relax, prev_step) = (1.0, 0.0);
+                if relaxed && safe <= t_end {
+                    (t, relax, prev_step) = (safe, 1.0, 0.0);
                     continue;
                 }
                 return Ok(None);
             }
             let s = self.sdf_tip(&(d * t));
-            if relax > 1.0 && prev_step > 0.0 && (s < 0.0 || s + prev_s < prev_step) {
-                t -= prev_step * (1.0 - 1.0 / relax);
-                (relax, prev_step) = (1.0, 0.0);
+            if relaxed && (s < 0.0 || s + prev_s < prev_step) {
+                (t, relax, prev_step) = (safe, 1.0, 0.0);
                 continue;
             }
             if s < HIT_EPS_M {

@@ -324,12 +324,13 @@ fn box_sum(values: &mut [f64], width: usize, half: usize) {
         add_row(&mut window, row, 1.0);
     }
     // Original rows v − half ..= v, row r at slot r mod (half + 1).
-    let mut kept = vec![0.0; (half.min(height) + 1) * width];
+    let ring = half.min(height) + 1;
+    let mut kept = vec![0.0; ring * width];
     for v in 0..height {
         if v + half < height {
             add_row(&mut window, &values[(v + half) * width..(v + half + 1) * width], 1.0);
         }
-        let slot = (v % (half.min(height) + 1)) * width;
+        let slot = (v % ring) * width;
         if v > half {
             // Row v − half − 1 leaves the window; its slot is the one row v now takes.
             add_row(&mut window, &kept[slot..slot + width], -1.0);
