@@ -35,6 +35,7 @@ use pinch_core::{RadialDepth, RgbImage};
 use pinch_tactile::sensor::Calibration;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
+use std::f64::consts::FRAC_PI_2;
 use std::ops::Range;
 use std::sync::{Arc, Mutex};
 use thiserror::Error;
@@ -180,6 +181,8 @@ struct Body {
     bound: f64,
     half: Vector3<f64>,
     parts: Vec<(Vector3<f64>, Vector3<f64>)>,
+    /// False once [`TactileRenderer::render_visible`] has left the body out.
+    shown: bool,
 }
 
 impl Body {
@@ -211,6 +214,7 @@ impl Body {
             bound: shape.bounding_radius() * (1.0 + 1e-9) + 1e-9,
             half: shape.half_extents().add_scalar(1e-7),
             parts: shape.part_boxes().into_iter().map(|(c, h)| (c, h.add_scalar(1e-7))).collect(),
+            shown: true,
         })
     }
 
@@ -231,6 +235,13 @@ impl Body {
             .iter()
             .filter_map(|(c, h)| slab(&origin, &dir, &inv_dir, c, h))
             .reduce(|a, b| (a.0.min(b.0), a.1.max(b.1)))
+    }
+
+    /// Whether some part box comes within `reach` of the hemisphere centre: a body that does
+    /// not can meet no ray before t = `reach`, however large its bounding sphere.
+    fn reaches(&self, reach: f64) -> bool {
+        let origin = self.inverse_translation;
+        self.parts.iter().any(|(c, h)| ((origin - c).abs() - h).map(|v| v.max(0.0)).norm() <= reach)
     }
 
     /// Whether `p` (fingertip frame) lies within `margin` of the body's box.
@@ -459,12 +470,70 @@ impl TactileRenderer {
         Some(rect.grown(3, self.width, self.height))
     }
 
+    /// The pixels a body within `t_max` (grown by `margin`) can cover: the box silhouette's,
+    /// or where the box leaves the field of view, those of its bounding cone; `None` when no
+    /// part box comes within `t_max + margin` of the hemisphere centre.
     fn footprint_or_full(&self, body: &Body, margin: f64, t_max: f64) -> Option<Rect> {
-        let dist = body.centre.norm();
-        if dist - (body.bound + margin) > t_max {
+        if !body.reaches(t_max + margin) {
             return None;
         }
-        Some(self.footprint(body, margin).unwrap_or(Rect { u0: 0, v0: 0, u1: self.width, v1: self.height }))
+        self.footprint(body, margin).or_else(|| self.cone_footprint(body, margin))
+    }
+
+    /// The pixels inside the cone of directions that meet the body's bounding sphere (grown by
+    /// `margin`), clipped to the image circle: the bounding box of an annular sector. `None`
+    /// when the cone misses the field of view.
+    fn cone_footprint(&self, body: &Body, margin: f64) -> Option<Rect> {
+        let full = Rect { u0: 0, v0: 0, u1: self.width, v1: self.height };
+        let (dist, bound) = (body.centre.norm(), body.bound + margin);
+        if dist <= bound {
+            return Some(full);
+        }
+        let half_angle = (bound / dist).asin();
+        let axis_polar = (body.centre.z / dist).clamp(-1.0, 1.0).acos();
+        let edge = self.calib.edge_polar_rad();
+        if axis_polar - half_angle > edge {
+            return None;
+        }
+        let [cx, cy] = self.calib.center_px();
+        let rho = |polar: f64| {
+            let polar = polar.clamp(0.0, edge);
+            self.calib.direction_to_pixel(&Vector3::new(polar.sin(), 0.0, polar.cos())).map_or(0.0, |(u, _)| u - cx)
+        };
+        let (rho_in, rho_out) = (rho(axis_polar - half_angle), rho(axis_polar + half_angle));
+        // Half the azimuth range the cone spans: all of it when the cone holds the axis (or its
+        // opposite), else asin(sin α / sin θ_c).
+        let spread = (half_angle.sin() / axis_polar.sin()).min(1.0);
+        if axis_polar <= half_angle || spread >= 1.0 {
+            let r = rho_out;
+            return Some(self.pixel_rect(cx - r, cy - r, cx + r, cy + r, full));
+        }
+        let azimuth = body.centre.y.atan2(body.centre.x);
+        let (a0, a1) = (azimuth - spread.asin(), azimuth + spread.asin());
+        let mut corners: Vec<(f64, f64)> =
+            [a0, a1].iter().flat_map(|a| [rho_in, rho_out].map(|r| (cx + r * a.cos(), cy + r * a.sin()))).collect();
+        let first_quarter = (a0 / FRAC_PI_2).ceil() as i64;
+        let last_quarter = (a1 / FRAC_PI_2).floor() as i64;
+        for quarter in first_quarter..=last_quarter {
+            let a = quarter as f64 * FRAC_PI_2;
+            corners.push((cx + rho_out * a.cos(), cy + rho_out * a.sin()));
+        }
+        let (u0, u1) =
+            corners.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), p| (lo.min(p.0), hi.max(p.0)));
+        let (v0, v1) =
+            corners.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), p| (lo.min(p.1), hi.max(p.1)));
+        Some(self.pixel_rect(u0, v0, u1, v1, full))
+    }
+
+    /// The pixel range covering [u0, u1] × [v0, v1], grown by two pixels and clipped to `full`.
+    fn pixel_rect(&self, u0: f64, v0: f64, u1: f64, v1: f64, full: Rect) -> Rect {
+        let lo = |x: f64| x.floor().max(0.0) as usize;
+        let hi = |x: f64| x.ceil().max(0.0) as usize + 1;
+        Rect { u0: lo(u0), v0: lo(v0), u1: hi(u1).min(full.u1), v1: hi(v1).min(full.v1) }.grown(
+            2,
+            self.width,
+            self.height,
+        )
     }
 
     /// Trace one body over its footprint.
@@ -562,17 +631,50 @@ impl TactileRenderer {
         indenters: &[(Indenter, Isometry3<f64>)],
         opts: &RenderOptions,
     ) -> Result<TactileRender, RenderError> {
-        let bodies = Self::bodies(indenters)?;
+        self.render_with(indenters, opts, false).map(|(render, _)| render)
+    }
+
+    /// Render the indenters the sensor can show, leaving out each one pressed where the camera
+    /// cannot see it or deeper than the gel's travel ([`RenderError::PoseOutsideSensor`],
+    /// [`RenderError::TooDeep`]) instead of failing; returns the render and the reasons of the
+    /// ones left out. Mask values still index `indenters`. This is a fingertip in a pile, where
+    /// an object beside the gel is normal, not an error.
+    pub fn render_visible(
+        &self,
+        indenters: &[(Indenter, Isometry3<f64>)],
+        opts: &RenderOptions,
+    ) -> Result<(TactileRender, Vec<RenderError>), RenderError> {
+        self.render_with(indenters, opts, true)
+    }
+
+    fn render_with(
+        &self,
+        indenters: &[(Indenter, Isometry3<f64>)],
+        opts: &RenderOptions,
+        leave_out_unseen: bool,
+    ) -> Result<(TactileRender, Vec<RenderError>), RenderError> {
+        let mut bodies = Self::bodies(indenters)?;
         let radius = self.calib.radius_m();
         let t_max = radius + TRACE_ABOVE_M;
         let timer = PhaseTimer::new();
         let mut overlaps = Vec::with_capacity(bodies.len());
-        for (k, body) in bodies.iter().enumerate() {
-            let hits = self.overlap(k, body, t_max)?;
-            if let Some(hits) = &hits {
-                self.check_overlap(k, body, hits)?;
+        let mut left_out = Vec::new();
+        for (k, body) in bodies.iter_mut().enumerate() {
+            let hits = self.overlap(k, body, t_max).and_then(|hits| {
+                if let Some(hits) = &hits {
+                    self.check_overlap(k, body, hits)?;
+                }
+                Ok(hits)
+            });
+            match hits {
+                Ok(hits) => overlaps.push(hits),
+                Err(e @ (RenderError::TooDeep { .. } | RenderError::PoseOutsideSensor { .. })) if leave_out_unseen => {
+                    body.shown = false;
+                    left_out.push(e);
+                    overlaps.push(None);
+                }
+                Err(e) => return Err(e),
             }
-            overlaps.push(hits);
         }
         timer.lap("trace");
         let mut depth = self.reference.clone();
@@ -586,11 +688,12 @@ impl TactileRenderer {
         if opts.depth_noise_m > 0.0 {
             self.add_depth_noise(&mut depth, opts);
         }
-        Ok(TactileRender {
+        let render = TactileRender {
             depth: RadialDepth::new(self.width as u32, self.height as u32, depth).expect("sized"),
             rgb: RgbImage::new(self.width as u32, self.height as u32, rgb).expect("sized"),
             mask,
-        })
+        };
+        Ok((render, left_out))
     }
 
     /// The gel's displacement over `area` before smoothing: the contact depth inside the
@@ -719,8 +822,10 @@ impl TactileRenderer {
     fn contact_mask(&self, bodies: &[Body], depth: &[f32], mask: &mut [u8]) {
         let width = self.width;
         let t_max = self.calib.radius_m() + TRACE_ABOVE_M;
-        let rects: Vec<Option<Rect>> =
-            bodies.iter().map(|body| self.footprint_or_full(body, 2.0 * MASK_TOLERANCE_M, t_max)).collect();
+        let rects: Vec<Option<Rect>> = bodies
+            .iter()
+            .map(|body| body.shown.then(|| self.footprint_or_full(body, 2.0 * MASK_TOLERANCE_M, t_max)).flatten())
+            .collect();
         let Some(all) = rects.iter().flatten().copied().reduce(|a, b| a.union(&b)) else { return };
         // The nearest body's distance so far, over the union of the footprints only.
         let mut best = vec![f64::INFINITY; all.width() * all.height()];
@@ -956,6 +1061,15 @@ pub fn render_indenters(
     cached_renderer(calib).render(indenters, opts)
 }
 
+/// [`TactileRenderer::render_visible`] with the cached renderer of `calib`.
+pub fn render_indenters_visible(
+    calib: &Calibration,
+    indenters: &[(Indenter, Isometry3<f64>)],
+    opts: &RenderOptions,
+) -> Result<(TactileRender, Vec<RenderError>), RenderError> {
+    cached_renderer(calib).render_visible(indenters, opts)
+}
+
 /// The pose of a sphere of `radius_m` pressed `depth_m` into the gel at the apex.
 pub fn sphere_pose(calib: &Calibration, radius_m: f64, depth_m: f64) -> Isometry3<f64> {
     Isometry3::translation(0.0, 0.0, calib.radius_m() + radius_m - depth_m)
@@ -1143,6 +1257,79 @@ mod tests {
         assert!(same_depth(&a.depth, &b.depth) && a.rgb == b.rgb && a.mask == b.mask);
         assert_ne!(a.rgb, c.rgb);
         assert!(same_depth(&a.depth, &c.depth));
+    }
+
+    /// Random catalogue objects around the gel, many of them straddling the edge of the
+    /// field of view or lying behind it, where the box silhouette cannot be projected.
+    fn scattered_bodies(count: usize, seed: u64) -> Vec<Body> {
+        use rand::{Rng, SeedableRng};
+        use std::f64::consts::TAU;
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+        let calib = Calibration::densetact_default();
+        (0..count)
+            .map(|i| {
+                let label = rng.random_range(1..=20u8);
+                let bound = objects::object(label).unwrap().bounding_radius_m();
+                let polar = rng.random_range(0.6..1.0) * calib.edge_polar_rad() * 1.4;
+                let azimuth = rng.random_range(0.0..TAU);
+                let dist = calib.radius_m() + rng.random_range(-0.4..0.9) * bound;
+                let centre = Vector3::new(polar.sin() * azimuth.cos(), polar.sin() * azimuth.sin(), polar.cos()) * dist;
+                let axis = Vector3::new(rng.random(), rng.random(), rng.random()) * TAU;
+                let pose = Isometry3::new(centre, axis);
+                Body::new(i, &Indenter::Object(label), &pose).unwrap()
+            })
+            .collect()
+    }
+
+    #[test]
+    fn footprints_hold_every_pixel_a_body_meets() {
+        let calib = Calibration::densetact_default();
+        let renderer = TactileRenderer::new(&calib);
+        let t_max = calib.radius_m() + TRACE_ABOVE_M;
+        let (mut seen, mut by_cone, mut culled) = (0, 0, 0);
+        for body in scattered_bodies(40, 7) {
+            let rect = renderer.footprint_or_full(&body, 0.0, t_max);
+            if rect.is_none() {
+                culled += 1;
+            }
+            let from_cone = renderer.footprint(&body, 0.0).is_none();
+            let mut hits = 0;
+            for v in (0..renderer.height).step_by(2) {
+                for u in (0..renderer.width).step_by(2) {
+                    let i = v * renderer.width + u;
+                    if !renderer.inside(i) || !matches!(body.trace(&renderer.dirs[i], t_max), Ok(Some(_)) | Err(())) {
+                        continue;
+                    }
+                    hits += 1;
+                    let r = rect.unwrap_or_else(|| panic!("culled body {} meets pixel ({u}, {v})", body.shape.name()));
+                    assert!((r.u0..r.u1).contains(&u) && (r.v0..r.v1).contains(&v), "pixel ({u}, {v}) outside {r:?}");
+                }
+            }
+            seen += usize::from(hits > 0);
+            by_cone += usize::from(hits > 0 && from_cone);
+        }
+        // The scene must exercise each path: bodies seen, seen through the cone, and culled.
+        assert!(seen >= 8 && by_cone >= 3 && culled >= 3, "seen {seen}, through the cone {by_cone}, culled {culled}");
+    }
+
+    #[test]
+    fn render_visible_leaves_out_a_press_the_camera_cannot_see() {
+        let calib = Calibration::densetact_default();
+        let renderer = TactileRenderer::new(&calib);
+        let opts = RenderOptions { seed: 5, ..Default::default() };
+        let apex = (Indenter::Sphere { radius_m: 0.004 }, sphere_pose(&calib, 0.004, 0.001));
+        let edge = calib.edge_polar_rad();
+        let rim_dir = Vector3::new(edge.sin(), 0.0, edge.cos());
+        let rim = (
+            Indenter::Sphere { radius_m: 0.004 },
+            Isometry3::from_parts((rim_dir * 0.0185).into(), Default::default()),
+        );
+        assert!(matches!(renderer.render(&[apex, rim], &opts), Err(RenderError::PoseOutsideSensor { index: 1, .. })));
+        let (both, left_out) = renderer.render_visible(&[rim, apex], &opts).unwrap();
+        assert!(matches!(left_out[..], [RenderError::PoseOutsideSensor { index: 0, .. }]), "{left_out:?}");
+        let alone = renderer.render(&[apex], &opts).unwrap();
+        assert!(same_depth(&both.depth, &alone.depth) && both.rgb == alone.rgb);
+        assert!(both.mask.iter().all(|&m| m == 0 || m == 2) && both.mask.contains(&2), "mask indexes the input");
     }
 
     #[test]

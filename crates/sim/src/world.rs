@@ -41,7 +41,7 @@ use crate::glam_convert::{
 };
 use crate::gripper_body::{FlangeLimits, GRIPPER_TAG, GripperBody};
 use crate::objects::{self, CollisionGeometry, ObjectError};
-use crate::tactile::{Indenter, RenderError, RenderOptions, TactileRender, render_indenters};
+use crate::tactile::{Indenter, RenderError, RenderOptions, TactileRender, render_indenters_visible};
 use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
 use pinch_core::{DepthFrame, GripperJoints, Pose};
 use pinch_kinematics::{GripperModel, KinematicsError};
@@ -1080,16 +1080,9 @@ impl SimWorld {
         }
         let mut options = *options;
         options.seed ^= self.captures.wrapping_mul(0x9e37_79b9) ^ side as u64;
-        loop {
-            match render_indenters(&self.calibration, &indenters, &options) {
-                Err(RenderError::PoseOutsideSensor { index, .. } | RenderError::TooDeep { index, .. })
-                    if index < indenters.len() =>
-                {
-                    indenters.remove(index);
-                }
-                other => return Ok(other?),
-            }
-        }
+        // Objects beside the gel or past its travel are normal in a pile: they are left out.
+        let (render, _left_out) = render_indenters_visible(&self.calibration, &indenters, &options)?;
+        Ok(render)
     }
 
     /// Renders the wrist depth camera at the current flange pose.
