@@ -496,25 +496,7 @@ impl SimWorld {
     pub fn add_object(&mut self, label: u8, pose_w: &Isometry3<f64>) -> Result<usize, WorldError> {
         let object = objects::object(label)?;
         let index = self.objects.len();
-        let shapes: Vec<(ColliderBuilder, f64)> =
-            object.collision_shapes().iter().filter_map(object_collider).collect();
-        let volume: f64 = shapes.iter().map(|(b, _)| f64::from(b.shape.mass_properties(1.0).mass())).sum();
-        let density = object.mass_kg() / volume.max(1e-15);
-        let body = RigidBodyBuilder::dynamic()
-            .pose(pose_to_rapier(pose_w))
-            .linear_damping(self.config.object_damping[0] as f32)
-            .angular_damping(self.config.object_damping[1] as f32)
-            .user_data(index as u128);
-        let body = self.physics.bodies.insert(body);
-        let mut colliders = Vec::new();
-        for (builder, radius) in shapes {
-            let collider = builder
-                .density(density as f32)
-                .friction(self.config.object_friction as f32)
-                .user_data(OBJECT_TAG | ((index as u128) << 8));
-            colliders
-                .push((self.physics.colliders.insert_with_parent(collider, body, &mut self.physics.bodies), radius));
-        }
+        let (body, colliders) = self.insert_object_body(index, object, pose_w, RigidBodyBuilder::dynamic());
         self.objects.push(ObjectBody {
             label,
             body,
@@ -525,6 +507,51 @@ impl SimWorld {
         self.last_interaction_s = self.time_s;
         self.stepping = true;
         Ok(index)
+    }
+
+    /// Inserts object `index`'s rigid body (from `builder`, at `pose_w`) and its colliders.
+    fn insert_object_body(
+        &mut self,
+        index: usize,
+        object: &objects::CatalogueObject,
+        pose_w: &Isometry3<f64>,
+        builder: RigidBodyBuilder,
+    ) -> (RigidBodyHandle, Vec<(ColliderHandle, f64)>) {
+        let shapes: Vec<(ColliderBuilder, f64)> =
+            object.collision_shapes().iter().filter_map(object_collider).collect();
+        let volume: f64 = shapes.iter().map(|(b, _)| f64::from(b.shape.mass_properties(1.0).mass())).sum();
+        let density = object.mass_kg() / volume.max(1e-15);
+        let body = builder
+            .pose(pose_to_rapier(pose_w))
+            .linear_damping(self.config.object_damping[0] as f32)
+            .angular_damping(self.config.object_damping[1] as f32)
+            .user_data(index as u128);
+        let body = self.physics.bodies.insert(body);
+        let colliders = shapes
+            .into_iter()
+            .map(|(builder, radius)| {
+                let collider = builder
+                    .density(density as f32)
+                    .friction(self.config.object_friction as f32)
+                    .user_data(OBJECT_TAG | ((index as u128) << 8));
+                (self.physics.colliders.insert_with_parent(collider, body, &mut self.physics.bodies), radius)
+            })
+            .collect();
+        (body, colliders)
+    }
+
+    /// Holds object `index` fixed where it is. Its body is rebuilt as a fixed one rather than
+    /// switched with `set_body_type`: rapier 0.36 leaves a body switched to fixed in its awake
+    /// island, where every step recomputes its AABBs and revisits its contact pairs (with the
+    /// whole default pile switched, a step with nothing moving took 1.2 ms instead of 0.02 ms).
+    fn fix_object(&mut self, index: usize) {
+        let (label, handle) = (self.objects[index].label, self.objects[index].body);
+        let pose = self.object_pose(index);
+        let object = objects::object(label).expect("catalogue labels were checked when the object was added");
+        self.physics.remove_body(handle);
+        let (body, colliders) = self.insert_object_body(index, object, &pose, RigidBodyBuilder::fixed());
+        self.objects[index].body = body;
+        self.objects[index].colliders = colliders;
     }
 
     /// Removes an object (grasped and sorted): its body leaves the simulation.
@@ -672,14 +699,23 @@ impl SimWorld {
         let (r, l) = self.gripper.fingertips_w();
         let centre = 0.5 * (r.translation.vector + l.translation.vector);
         let radius = self.config.active_radius_m;
-        for object in self.objects.iter().filter(|o| !o.removed) {
-            let body = &mut self.physics.bodies[object.body];
-            let p = vector_from_rapier(body.translation());
-            let moving = body.is_dynamic() && body.linvel().length() > 0.05;
-            let near = (p - centre).norm() <= radius || moving;
-            let wanted = if near { RigidBodyType::Dynamic } else { RigidBodyType::Fixed };
-            if body.body_type() != wanted {
-                body.set_body_type(wanted, near);
+        // Read through `&`: rapier's `IndexMut` marks a body modified, and a modified body has
+        // its colliders' AABBs and contact pairs recomputed in the next step.
+        let changes: Vec<(usize, bool)> = self
+            .remaining()
+            .filter_map(|(index, object)| {
+                let body = &self.physics.bodies[object.body];
+                let p = vector_from_rapier(body.translation());
+                let moving = body.is_dynamic() && body.linvel().length() > 0.05;
+                let near = (p - centre).norm() <= radius || moving;
+                (near != body.is_dynamic()).then_some((index, near))
+            })
+            .collect();
+        for (index, near) in changes {
+            if near {
+                self.physics.bodies[self.objects[index].body].set_body_type(RigidBodyType::Dynamic, true);
+            } else {
+                self.fix_object(index);
             }
         }
     }
@@ -1258,6 +1294,36 @@ mod tests {
         assert!(negative.contains("negative"), "{negative}");
         assert!("3".parse::<PileSpec>().unwrap_err().to_string().contains("LABEL:COUNT"));
         assert!("3:0".parse::<PileSpec>().is_err());
+    }
+
+    #[test]
+    fn a_fixed_object_keeps_its_place_and_leaves_the_awake_set() {
+        let mut world = SimWorld::empty(WorldConfig::default(), Calibration::densetact_default()).unwrap();
+        let pose = Isometry3::new(Vector3::new(0.01, 0.0, 0.03), Vector3::new(0.3, 0.2, 0.1));
+        let index = world.add_object(3, &pose).unwrap();
+        world.step_physics_only();
+        let collider_poses = |w: &SimWorld| -> Vec<Isometry3<f64>> {
+            w.objects[index]
+                .colliders
+                .iter()
+                .map(|(h, _)| pose_from_rapier(w.physics.colliders[*h].position()))
+                .collect()
+        };
+        let (pose_before, colliders_before) = (world.object_pose(index), collider_poses(&world));
+        world.fix_object(index);
+        let body = &world.physics.bodies[world.objects[index].body];
+        assert!(body.is_fixed() && body.user_data == index as u128);
+        assert!((world.object_pose(index).translation.vector - pose_before.translation.vector).norm() < 1e-9);
+        for (a, b) in collider_poses(&world).iter().zip(&colliders_before) {
+            assert!((a.translation.vector - b.translation.vector).norm() < 1e-6, "a collider moved");
+        }
+        assert_eq!(collider_poses(&world).len(), colliders_before.len());
+        world.step_physics_only();
+        let physics = &world.physics;
+        assert!(physics.islands.active_bodies().all(|h| !physics.bodies[h].is_fixed()), "a fixed body stayed awake");
+        world.physics.bodies[world.objects[index].body].set_body_type(RigidBodyType::Dynamic, true);
+        world.run_free(0.05);
+        assert!(world.object_pose(index).translation.z < pose_before.translation.z - 1e-3, "dynamic again, it falls");
     }
 
     #[test]
