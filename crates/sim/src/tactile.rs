@@ -367,6 +367,19 @@ impl Rect {
     }
 }
 
+/// The bounding box [u0, v0, u1, v1] of image-plane points, in pixels (`None` before the first).
+#[derive(Debug, Clone, Copy, Default)]
+struct PixelBounds(Option<[f64; 4]>);
+
+impl PixelBounds {
+    fn add(&mut self, (u, v): (f64, f64)) {
+        self.0 = Some(match self.0 {
+            None => [u, v, u, v],
+            Some([u0, v0, u1, v1]) => [u0.min(u), v0.min(v), u1.max(u), v1.max(v)],
+        });
+    }
+}
+
 /// A renderer for one calibration: per-pixel directions and the undeformed image, computed once.
 pub struct TactileRenderer {
     calib: Calibration,
@@ -440,15 +453,13 @@ impl TactileRenderer {
     }
 
     /// The pixels whose rays pass through the body's box grown by `margin`, from the box's
-    /// silhouette (its edges, sampled); `None` if the box lies wholly above the traced shell or
-    /// leaves the field of view.
+    /// silhouette (its edges, sampled); `None` if the box leaves the field of view.
     fn footprint(&self, body: &Body, margin: f64) -> Option<Rect> {
-        let full = Rect { u0: 0, v0: 0, u1: self.width, v1: self.height };
         let h = body.half.add_scalar(margin);
         if body.near_box(&Vector3::zeros(), margin) {
-            return Some(full);
+            return Some(self.full_rect());
         }
-        let mut rect = Rect { u0: usize::MAX, v0: usize::MAX, u1: 0, v1: 0 };
+        let mut bounds = PixelBounds::default();
         const SAMPLES: usize = 16;
         for axis in 0..3 {
             for corner in 0..4 {
@@ -459,35 +470,33 @@ impl TactileRenderer {
                     local[b] = if corner & 1 == 0 { -h[b] } else { h[b] };
                     local[c] = if corner & 2 == 0 { -h[c] } else { h[c] };
                     let p = body.pose * Point3::from(local);
-                    let (u, v) = self.calib.direction_to_pixel(&p.coords)?;
-                    rect.u0 = rect.u0.min(u.floor().max(0.0) as usize);
-                    rect.v0 = rect.v0.min(v.floor().max(0.0) as usize);
-                    rect.u1 = rect.u1.max(u.ceil().max(0.0) as usize + 1);
-                    rect.v1 = rect.v1.max(v.ceil().max(0.0) as usize + 1);
+                    bounds.add(self.calib.direction_to_pixel(&p.coords)?);
                 }
             }
         }
-        Some(rect.grown(3, self.width, self.height))
+        // Three pixels of slack for the silhouette between the sampled points.
+        self.pixel_rect(&bounds, 3)
     }
 
-    /// The pixels a body within `t_max` (grown by `margin`) can cover: the box silhouette's,
-    /// or where the box leaves the field of view, those of its bounding cone; `None` when no
-    /// part box comes within `t_max + margin` of the hemisphere centre.
-    fn footprint_or_full(&self, body: &Body, margin: f64, t_max: f64) -> Option<Rect> {
-        if !body.reaches(t_max + margin) {
+    /// The pixels a body that comes within `reach` of the hemisphere centre (grown by `margin`)
+    /// can cover: the box silhouette's, or where the box leaves the field of view, those of its
+    /// bounding cone; `None` when no part box comes within `reach + margin`, or none of it is in
+    /// view.
+    fn footprint_within(&self, body: &Body, margin: f64, reach: f64) -> Option<Rect> {
+        if !body.reaches(reach + margin) {
             return None;
         }
         self.footprint(body, margin).or_else(|| self.cone_footprint(body, margin))
     }
 
     /// The pixels inside the cone of directions that meet the body's bounding sphere (grown by
-    /// `margin`), clipped to the image circle: the bounding box of an annular sector. `None`
+    /// `margin`, and by the tracer's tolerance, since a hit may lie that far outside the
+    /// surface), clipped to the image circle: the bounding box of an annular sector. `None`
     /// when the cone misses the field of view.
     fn cone_footprint(&self, body: &Body, margin: f64) -> Option<Rect> {
-        let full = Rect { u0: 0, v0: 0, u1: self.width, v1: self.height };
-        let (dist, bound) = (body.centre.norm(), body.bound + margin);
+        let (dist, bound) = (body.centre.norm(), body.bound + margin + HIT_EPS_M);
         if dist <= bound {
-            return Some(full);
+            return Some(self.full_rect());
         }
         let half_angle = (bound / dist).asin();
         let axis_polar = (body.centre.z / dist).clamp(-1.0, 1.0).acos();
@@ -495,50 +504,70 @@ impl TactileRenderer {
         if axis_polar - half_angle > edge {
             return None;
         }
-        let [cx, cy] = self.calib.center_px();
         let rho = |polar: f64| {
             let polar = polar.clamp(0.0, edge);
-            self.calib.direction_to_pixel(&Vector3::new(polar.sin(), 0.0, polar.cos())).map_or(0.0, |(u, _)| u - cx)
+            let on_x = Vector3::new(polar.sin(), 0.0, polar.cos());
+            self.calib.direction_to_pixel(&on_x).map(|(u, _)| u - self.calib.center_px()[0])
         };
-        let (rho_in, rho_out) = (rho(axis_polar - half_angle), rho(axis_polar + half_angle));
-        // Half the azimuth range the cone spans: all of it when the cone holds the axis (or its
-        // opposite), else asin(sin α / sin θ_c).
-        let spread = (half_angle.sin() / axis_polar.sin()).min(1.0);
-        if axis_polar <= half_angle || spread >= 1.0 {
-            let r = rho_out;
-            return Some(self.pixel_rect(cx - r, cy - r, cx + r, cy + r, full));
-        }
-        let azimuth = body.centre.y.atan2(body.centre.x);
-        let (a0, a1) = (azimuth - spread.asin(), azimuth + spread.asin());
-        let mut corners: Vec<(f64, f64)> =
-            [a0, a1].iter().flat_map(|a| [rho_in, rho_out].map(|r| (cx + r * a.cos(), cy + r * a.sin()))).collect();
-        let first_quarter = (a0 / FRAC_PI_2).ceil() as i64;
-        let last_quarter = (a1 / FRAC_PI_2).floor() as i64;
-        for quarter in first_quarter..=last_quarter {
-            let a = quarter as f64 * FRAC_PI_2;
-            corners.push((cx + rho_out * a.cos(), cy + rho_out * a.sin()));
-        }
-        let (u0, u1) =
-            corners.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), p| (lo.min(p.0), hi.max(p.0)));
-        let (v0, v1) =
-            corners.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), p| (lo.min(p.1), hi.max(p.1)));
-        Some(self.pixel_rect(u0, v0, u1, v1, full))
+        // Unmapped radii fall back to the safe side: the centre inside, the image edge outside.
+        let rho_in = rho(axis_polar - half_angle).unwrap_or(0.0);
+        let rho_out = rho(axis_polar + half_angle).unwrap_or(self.calib.circle_radius_px());
+        // sin of half the azimuth range the cone spans (Napier's rule for the tangent great
+        // circle): all of it when the cone holds the axis or its opposite.
+        let sin_spread = half_angle.sin() / axis_polar.sin();
+        let azimuths = (axis_polar > half_angle && sin_spread < 1.0).then(|| {
+            let (azimuth, spread) = (body.centre.y.atan2(body.centre.x), sin_spread.asin());
+            (azimuth - spread, azimuth + spread)
+        });
+        self.pixel_rect(&self.sector_bounds(rho_in, rho_out, azimuths), 2)
     }
 
-    /// The pixel range covering [u0, u1] × [v0, v1], grown by two pixels and clipped to `full`.
-    fn pixel_rect(&self, u0: f64, v0: f64, u1: f64, v1: f64, full: Rect) -> Rect {
-        let lo = |x: f64| x.floor().max(0.0) as usize;
-        let hi = |x: f64| x.ceil().max(0.0) as usize + 1;
-        Rect { u0: lo(u0), v0: lo(v0), u1: hi(u1).min(full.u1), v1: hi(v1).min(full.v1) }.grown(
-            2,
-            self.width,
-            self.height,
-        )
+    /// The bounding box of the image-plane sector rho_in..rho_out over the azimuths a0..a1
+    /// (the whole disc of rho_out without them): its corners, and the outer arc's points at
+    /// multiples of 90°, where it reaches farthest along u or v.
+    fn sector_bounds(&self, rho_in: f64, rho_out: f64, azimuths: Option<(f64, f64)>) -> PixelBounds {
+        let [cx, cy] = self.calib.center_px();
+        let at = |rho: f64, a: f64| (cx + rho * a.cos(), cy + rho * a.sin());
+        let mut bounds = PixelBounds::default();
+        let Some((a0, a1)) = azimuths else {
+            bounds.add((cx - rho_out, cy - rho_out));
+            bounds.add((cx + rho_out, cy + rho_out));
+            return bounds;
+        };
+        for a in [a0, a1] {
+            bounds.add(at(rho_in, a));
+            bounds.add(at(rho_out, a));
+        }
+        for quarter in (a0 / FRAC_PI_2).ceil() as i64..=(a1 / FRAC_PI_2).floor() as i64 {
+            bounds.add(at(rho_out, quarter as f64 * FRAC_PI_2));
+        }
+        bounds
+    }
+
+    fn full_rect(&self) -> Rect {
+        Rect { u0: 0, v0: 0, u1: self.width, v1: self.height }
+    }
+
+    /// The pixels covering `bounds`, grown by `slack`, clipped to the image; `None` if nothing
+    /// of it lies in the image.
+    fn pixel_rect(&self, bounds: &PixelBounds, slack: usize) -> Option<Rect> {
+        let [u0, v0, u1, v1] = bounds.0?;
+        let (w, h) = (self.width as f64, self.height as f64);
+        if u1 < 0.0 || v1 < 0.0 || u0 >= w || v0 >= h {
+            return None;
+        }
+        let rect = Rect {
+            u0: u0.floor().max(0.0) as usize,
+            v0: v0.floor().max(0.0) as usize,
+            u1: (u1.ceil() as usize + 1).min(self.width),
+            v1: (v1.ceil() as usize + 1).min(self.height),
+        };
+        Some(rect.grown(slack, self.width, self.height))
     }
 
     /// Trace one body over its footprint.
     fn overlap(&self, index: usize, body: &Body, t_max: f64) -> Result<Option<Overlap>, RenderError> {
-        let Some(rect) = self.footprint_or_full(body, 0.0, t_max) else { return Ok(None) };
+        let Some(rect) = self.footprint_within(body, 0.0, t_max) else { return Ok(None) };
         let radius = self.calib.radius_m();
         let rows: Vec<Result<Vec<f64>, ()>> = (rect.v0..rect.v1)
             .into_par_iter()
@@ -681,7 +710,8 @@ impl TactileRenderer {
         let region = self.deform(&overlaps, &opts.gel, &mut depth);
         timer.lap("gel");
         let mut mask = vec![0u8; self.width * self.height];
-        self.contact_mask(&bodies, &depth, &mut mask);
+        let reach = region.map_or(t_max, |r| self.farthest_surface_m(&depth, r).max(t_max));
+        self.contact_mask(&bodies, &depth, reach, &mut mask);
         timer.lap("mask");
         let rgb = self.shade(&depth, region, opts);
         timer.lap("rgb");
@@ -819,12 +849,20 @@ impl TactileRenderer {
         Some(area)
     }
 
-    fn contact_mask(&self, bodies: &[Body], depth: &[f32], mask: &mut [u8]) {
+    /// The largest radial depth over `area`: where the gel bulges, it lies beyond R.
+    fn farthest_surface_m(&self, depth: &[f32], area: Rect) -> f64 {
+        (area.v0..area.v1)
+            .flat_map(|v| depth[v * self.width + area.u0..v * self.width + area.u1].iter())
+            .filter(|d| d.is_finite())
+            .fold(0.0f32, |a, &d| a.max(d)) as f64
+    }
+
+    /// `reach`: the farthest the deformed surface lies from the hemisphere centre.
+    fn contact_mask(&self, bodies: &[Body], depth: &[f32], reach: f64, mask: &mut [u8]) {
         let width = self.width;
-        let t_max = self.calib.radius_m() + TRACE_ABOVE_M;
         let rects: Vec<Option<Rect>> = bodies
             .iter()
-            .map(|body| body.shown.then(|| self.footprint_or_full(body, 2.0 * MASK_TOLERANCE_M, t_max)).flatten())
+            .map(|body| body.shown.then(|| self.footprint_within(body, 2.0 * MASK_TOLERANCE_M, reach)).flatten())
             .collect();
         let Some(all) = rects.iter().flatten().copied().reduce(|a, b| a.union(&b)) else { return };
         // The nearest body's distance so far, over the union of the footprints only.
@@ -1288,7 +1326,7 @@ mod tests {
         let t_max = calib.radius_m() + TRACE_ABOVE_M;
         let (mut seen, mut by_cone, mut culled) = (0, 0, 0);
         for body in scattered_bodies(40, 7) {
-            let rect = renderer.footprint_or_full(&body, 0.0, t_max);
+            let rect = renderer.footprint_within(&body, 0.0, t_max);
             if rect.is_none() {
                 culled += 1;
             }

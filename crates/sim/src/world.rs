@@ -496,7 +496,25 @@ impl SimWorld {
     pub fn add_object(&mut self, label: u8, pose_w: &Isometry3<f64>) -> Result<usize, WorldError> {
         let object = objects::object(label)?;
         let index = self.objects.len();
-        let (body, colliders) = self.insert_object_body(index, object, pose_w, RigidBodyBuilder::dynamic());
+        let shapes: Vec<(ColliderBuilder, f64)> =
+            object.collision_shapes().iter().filter_map(object_collider).collect();
+        let volume: f64 = shapes.iter().map(|(b, _)| f64::from(b.shape.mass_properties(1.0).mass())).sum();
+        let density = object.mass_kg() / volume.max(1e-15);
+        let body = RigidBodyBuilder::dynamic()
+            .pose(pose_to_rapier(pose_w))
+            .linear_damping(self.config.object_damping[0] as f32)
+            .angular_damping(self.config.object_damping[1] as f32)
+            .user_data(index as u128);
+        let body = self.physics.bodies.insert(body);
+        let mut colliders = Vec::new();
+        for (builder, radius) in shapes {
+            let collider = builder
+                .density(density as f32)
+                .friction(self.config.object_friction as f32)
+                .user_data(OBJECT_TAG | ((index as u128) << 8));
+            colliders
+                .push((self.physics.colliders.insert_with_parent(collider, body, &mut self.physics.bodies), radius));
+        }
         self.objects.push(ObjectBody {
             label,
             body,
@@ -509,49 +527,26 @@ impl SimWorld {
         Ok(index)
     }
 
-    /// Inserts object `index`'s rigid body (from `builder`, at `pose_w`) and its colliders.
-    fn insert_object_body(
-        &mut self,
-        index: usize,
-        object: &objects::CatalogueObject,
-        pose_w: &Isometry3<f64>,
-        builder: RigidBodyBuilder,
-    ) -> (RigidBodyHandle, Vec<(ColliderHandle, f64)>) {
-        let shapes: Vec<(ColliderBuilder, f64)> =
-            object.collision_shapes().iter().filter_map(object_collider).collect();
-        let volume: f64 = shapes.iter().map(|(b, _)| f64::from(b.shape.mass_properties(1.0).mass())).sum();
-        let density = object.mass_kg() / volume.max(1e-15);
-        let body = builder
-            .pose(pose_to_rapier(pose_w))
-            .linear_damping(self.config.object_damping[0] as f32)
-            .angular_damping(self.config.object_damping[1] as f32)
-            .user_data(index as u128);
-        let body = self.physics.bodies.insert(body);
-        let colliders = shapes
-            .into_iter()
-            .map(|(builder, radius)| {
-                let collider = builder
-                    .density(density as f32)
-                    .friction(self.config.object_friction as f32)
-                    .user_data(OBJECT_TAG | ((index as u128) << 8));
-                (self.physics.colliders.insert_with_parent(collider, body, &mut self.physics.bodies), radius)
-            })
-            .collect();
-        (body, colliders)
-    }
-
-    /// Holds object `index` fixed where it is. Its body is rebuilt as a fixed one rather than
-    /// switched with `set_body_type`: rapier 0.36 leaves a body switched to fixed in its awake
-    /// island, where every step recomputes its AABBs and revisits its contact pairs (with the
-    /// whole default pile switched, a step with nothing moving took 1.2 ms instead of 0.02 ms).
+    /// Holds object `index` fixed where it is. Its colliders move to a new fixed body rather
+    /// than the body being switched with `set_body_type`: rapier 0.36 leaves a body switched
+    /// to fixed in its awake island, where every step recomputes its AABBs and revisits its
+    /// contact pairs (with the whole default pile switched, a step with nothing moving took
+    /// 1.2 ms instead of 0.02 ms). Moving the colliders keeps their handles, offsets and
+    /// contact pairs.
     fn fix_object(&mut self, index: usize) {
-        let (label, handle) = (self.objects[index].label, self.objects[index].body);
-        let pose = self.object_pose(index);
-        let object = objects::object(label).expect("catalogue labels were checked when the object was added");
-        self.physics.remove_body(handle);
-        let (body, colliders) = self.insert_object_body(index, object, &pose, RigidBodyBuilder::fixed());
-        self.objects[index].body = body;
-        self.objects[index].colliders = colliders;
+        let old = self.objects[index].body;
+        let body = &self.physics.bodies[old];
+        let fixed = RigidBodyBuilder::fixed()
+            .pose(*body.position())
+            .linear_damping(body.linear_damping())
+            .angular_damping(body.angular_damping())
+            .user_data(body.user_data);
+        let new = self.physics.bodies.insert(fixed);
+        for (collider, _) in &self.objects[index].colliders {
+            self.physics.colliders.set_parent(*collider, Some(new), &mut self.physics.bodies);
+        }
+        self.physics.remove_body_with_colliders(old, false);
+        self.objects[index].body = new;
     }
 
     /// Removes an object (grasped and sorted): its body leaves the simulation.
@@ -1302,6 +1297,8 @@ mod tests {
         let pose = Isometry3::new(Vector3::new(0.01, 0.0, 0.03), Vector3::new(0.3, 0.2, 0.1));
         let index = world.add_object(3, &pose).unwrap();
         world.step_physics_only();
+        let handle = world.objects[index].body;
+        assert!(world.physics.islands.active_bodies().any(|h| h == handle), "awake before");
         let collider_poses = |w: &SimWorld| -> Vec<Isometry3<f64>> {
             w.objects[index]
                 .colliders
@@ -1310,18 +1307,24 @@ mod tests {
                 .collect()
         };
         let (pose_before, colliders_before) = (world.object_pose(index), collider_poses(&world));
+        let mass_before = world.physics.bodies[handle].mass();
         world.fix_object(index);
         let body = &world.physics.bodies[world.objects[index].body];
         assert!(body.is_fixed() && body.user_data == index as u128);
-        assert!((world.object_pose(index).translation.vector - pose_before.translation.vector).norm() < 1e-9);
-        for (a, b) in collider_poses(&world).iter().zip(&colliders_before) {
+        let pose_after = world.object_pose(index);
+        assert!((pose_after.translation.vector - pose_before.translation.vector).norm() < 1e-9);
+        assert!(pose_after.rotation.angle_to(&pose_before.rotation) < 1e-6);
+        let colliders_after = collider_poses(&world);
+        assert_eq!(colliders_after.len(), colliders_before.len());
+        for (a, b) in colliders_after.iter().zip(&colliders_before) {
             assert!((a.translation.vector - b.translation.vector).norm() < 1e-6, "a collider moved");
         }
-        assert_eq!(collider_poses(&world).len(), colliders_before.len());
         world.step_physics_only();
         let physics = &world.physics;
         assert!(physics.islands.active_bodies().all(|h| !physics.bodies[h].is_fixed()), "a fixed body stayed awake");
-        world.physics.bodies[world.objects[index].body].set_body_type(RigidBodyType::Dynamic, true);
+        let body = &mut world.physics.bodies[world.objects[index].body];
+        body.set_body_type(RigidBodyType::Dynamic, true);
+        assert!((body.mass() - mass_before).abs() < 1e-6 * mass_before, "the catalogue mass once dynamic again");
         world.run_free(0.05);
         assert!(world.object_pose(index).translation.z < pose_before.translation.z - 1e-3, "dynamic again, it falls");
     }
