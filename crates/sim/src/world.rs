@@ -531,7 +531,7 @@ impl SimWorld {
     /// than the body being switched with `set_body_type`: rapier 0.36 leaves a body switched
     /// to fixed in its awake island, where every step recomputes its AABBs and revisits its
     /// contact pairs (with the whole default pile switched, a step with nothing moving took
-    /// 1.2 ms instead of 0.02 ms). Moving the colliders keeps their handles, offsets and
+    /// 0.61 ms instead of 0.075 ms). Moving the colliders keeps their handles, offsets and
     /// contact pairs.
     fn fix_object(&mut self, index: usize) {
         let old = self.objects[index].body;
