@@ -29,19 +29,25 @@ pub fn partial_sibling(path: &Path) -> PathBuf {
     path.with_file_name(format!("{name}.partial"))
 }
 
-/// Builds a folder that must appear whole (a dataset): `build` writes into
+/// Builds a folder that must appear whole (a dataset): `build` writes into the empty folder
 /// [`partial_sibling`]`(out)` (a stale one is removed first), which is renamed to `out` once
-/// `build` succeeds and removed when `build` or the rename fails. `io_error` names the path of a
+/// `build` succeeds and removed when `build` or the rename fails. An `out` without a folder
+/// name (`/`, `..`) is refused before anything is written. `io_error` names the path of a
 /// failed file-system call in the caller's error type.
 pub fn build_folder<T, E>(
     out: &Path,
     io_error: impl Fn(PathBuf, std::io::Error) -> E,
     build: impl FnOnce(&Path) -> Result<T, E>,
 ) -> Result<T, E> {
+    if out.file_name().is_none() {
+        let refused = std::io::Error::new(std::io::ErrorKind::InvalidInput, "has no folder name");
+        return Err(io_error(out.to_owned(), refused));
+    }
     let partial = partial_sibling(out);
     if partial.exists() {
         std::fs::remove_dir_all(&partial).map_err(|e| io_error(partial.clone(), e))?;
     }
+    std::fs::create_dir_all(&partial).map_err(|e| io_error(partial.clone(), e))?;
     let built = build(&partial).and_then(|value| {
         std::fs::rename(&partial, out).map_err(|e| io_error(out.to_owned(), e))?;
         Ok(value)
@@ -69,14 +75,12 @@ mod tests {
         let out = dir.path().join("set.v2");
         let io = |path: PathBuf, e: std::io::Error| format!("{}: {e}", path.display());
         let failed: Result<(), String> = build_folder(&out, io, |partial| {
-            std::fs::create_dir(partial).unwrap();
             std::fs::write(partial.join("half"), b"x").unwrap();
             Err("stopped".into())
         });
         assert_eq!(failed.unwrap_err(), "stopped");
         assert!(!out.exists() && !partial_sibling(&out).exists());
         let built = build_folder(&out, io, |partial| {
-            std::fs::create_dir(partial).unwrap();
             std::fs::write(partial.join("whole"), b"x").map_err(|e| e.to_string())?;
             Ok(7)
         });

@@ -136,7 +136,6 @@ fn write_dataset(
         let path = path.to_owned();
         move |source| HarvestError::Io { path, source }
     };
-    std::fs::create_dir_all(dir).map_err(io(dir))?;
     let calib_path = dir.join("calibration.toml");
     pinch_core::fs::write_atomic(&calib_path, calib.to_toml_string().as_bytes()).map_err(io(&calib_path))?;
     for (meta, views) in presses {

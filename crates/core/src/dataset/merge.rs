@@ -62,9 +62,6 @@ pub fn merge(out: &Path, sources: &[MergeSource]) -> Result<MergeSummary, Datase
         other.check_compatible(reference)?;
     }
     let entries = merged_entries(sources, &loaded)?;
-    if out.file_name().is_none() {
-        return Err(invalid(out, "has no folder name".into()));
-    }
     let io = |path, source| DatasetError::Io { path, source };
     crate::fs::build_folder(out, io, |partial| write_merge(partial, sources, reference, &entries))
 }
@@ -76,7 +73,6 @@ fn write_merge(
     entries: &[(PressEntry, &Loaded, String)],
 ) -> Result<MergeSummary, DatasetError> {
     let mut summary = MergeSummary { presses: entries.len(), frames: 0, linked: 0, copied: 0 };
-    std::fs::create_dir_all(partial).map_err(|source| DatasetError::Io { path: partial.to_owned(), source })?;
     let target = DatasetLayout::new(partial);
     for (entry, from, source_id) in entries {
         summary.frames += entry.frames;
