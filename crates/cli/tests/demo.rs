@@ -94,6 +94,12 @@ fn a_short_run_records_legal_attempts_that_match_the_simulator_and_resumes() {
     assert!(!other.status.success());
     assert!(stderr(&other).contains("different configuration"), "{}", stderr(&other));
     assert_eq!(records(dir.path()).len(), 3, "a refused resume leaves the records alone");
+    let config = dir.path().join("deeper.toml");
+    std::fs::write(&config, "[grasp]\ngrasp_depth_m = 0.006\n").unwrap();
+    let tuned = demo(dir.path(), &["--attempts", "4", "--seed", "0", "--resume", "--config", config.to_str().unwrap()]);
+    assert!(!tuned.status.success(), "other cell parameters do not resume these records");
+    assert!(stderr(&tuned).contains("different configuration"), "{}", stderr(&tuned));
+    assert_eq!(records(dir.path()).len(), 3);
 
     // The saved classification frames become an in-hand dataset labelled by the ground truth.
     let inhand = dir.path().join("inhand");
@@ -160,4 +166,20 @@ fn bad_input_is_refused_before_any_motion() {
     assert!(!out.status.success());
     assert!(stderr(&out).contains("--resume"), "{}", stderr(&out));
     assert!(!stderr(&out).contains("dropping the pile"), "refused before the pile was built");
+
+    let refused = [
+        ("[world]\nseed = 3\n", "`world.seed` is set by --seed"),
+        ("[grasp]\ngrasp_depht_m = 0.002\n", "grasp_depht_m"),
+        ("contact_stop_force_n = -1.0\n", "`contact_stop_force_n` must be a positive force"),
+        ("[world.gel]\nfriction = -0.5\n", "friction"),
+    ];
+    for (text, expected) in refused {
+        let config = dir.path().join("cell.toml");
+        std::fs::write(&config, text).unwrap();
+        let out = demo(&dir.path().join("tuned"), &["--config", config.to_str().unwrap()]);
+        assert!(!out.status.success(), "{text}");
+        assert!(stderr(&out).contains(expected), "{text}: {}", stderr(&out));
+        assert!(stderr(&out).contains("cell.toml"), "the error names the file: {}", stderr(&out));
+        assert!(!stderr(&out).contains("dropping the pile"), "refused before the pile was built");
+    }
 }

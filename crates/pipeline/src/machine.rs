@@ -85,6 +85,7 @@ pub struct PipelineConfig {
 /// instead of squeezing a clump to a fixed separation (the XL430s' current limit does the same
 /// on the real gripper, more crudely).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
 pub struct TactileClosing {
     /// Fingertip centre separation the fingers jump to before stepping, metres.
     pub start_separation_m: f64,
@@ -106,6 +107,31 @@ pub struct TactileClosing {
 }
 
 impl TactileClosing {
+    pub fn validate(&self) -> Result<(), String> {
+        let lengths = [("start_separation_m", self.start_separation_m), ("min_separation_m", self.min_separation_m)];
+        if let Some((name, v)) = lengths.iter().find(|(_, v)| !(v.is_finite() && *v > 0.0)) {
+            return Err(format!("`{name}` must be a positive length in metres, got {v}"));
+        }
+        if self.min_separation_m > self.start_separation_m {
+            return Err(format!(
+                "`min_separation_m` ({}) must not exceed `start_separation_m` ({})",
+                self.min_separation_m, self.start_separation_m
+            ));
+        }
+        if !(self.step_m.is_finite() && self.step_m > 0.0 && self.squeeze_m.is_finite() && self.squeeze_m >= 0.0) {
+            return Err(format!(
+                "`step_m` must be > 0 and `squeeze_m` ≥ 0, got {} and {}",
+                self.step_m, self.squeeze_m
+            ));
+        }
+        match self.pinch_cone_rad {
+            Some(cone) if !(cone.is_finite() && cone > 0.0) => {
+                Err(format!("`pinch_cone_rad` must be a positive angle in radians, got {cone}"))
+            }
+            _ => Ok(()),
+        }
+    }
+
     /// Whether a contact at `contact_m` (fingertip frame) is inside the pinch cone.
     pub fn counts_as_pinch(&self, contact_m: &Point3<f64>) -> bool {
         let Some(cone) = self.pinch_cone_rad else { return true };

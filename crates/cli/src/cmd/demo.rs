@@ -20,6 +20,7 @@ use pinch_pipeline::{
 use pinch_sim::world::{PileSpec, SimCell, SimWorld, WorldConfig};
 use pinch_tactile::sensor::Calibration;
 use pinch_tactile::{Perceiver, PerceptionConfig};
+use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
@@ -56,6 +57,89 @@ pub struct Args {
     /// Print the report as JSON on stdout.
     #[arg(long)]
     json: bool,
+    /// TOML file overriding the cell's parameters: sections `world`, `grasp`, `closing`,
+    /// `perception`, `inhand`, and the keys `contact_stop_force_n` and `sense_wait_s`; anything
+    /// left out keeps its default (see [`DemoConfig`]).
+    #[arg(long)]
+    config: Option<PathBuf>,
+}
+
+/// The parameters of the simulated cell that `--config` may change. Every field defaults to the
+/// built-in value; the seed and the pile come from `--seed` and `--objects` only, so a file that
+/// sets `world.seed` or `world.pile` is refused rather than silently overridden.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct DemoConfig {
+    pub world: WorldConfig,
+    pub grasp: GraspConfig,
+    /// The tactile closing (ignored with `--position-closing`).
+    pub closing: TactileClosing,
+    pub perception: PerceptionConfig,
+    pub inhand: InHandConfig,
+    /// The arm's contact reflex on the descent into the pile, newtons.
+    pub contact_stop_force_n: f64,
+    /// Settling time after the lift before the fingertips are read, seconds.
+    pub sense_wait_s: f64,
+}
+
+impl Default for DemoConfig {
+    fn default() -> Self {
+        Self {
+            world: WorldConfig::default(),
+            grasp: GraspConfig::default(),
+            closing: TactileClosing::default(),
+            perception: PerceptionConfig::default(),
+            inhand: InHandConfig::default(),
+            contact_stop_force_n: 8.0,
+            sense_wait_s: 0.3,
+        }
+    }
+}
+
+impl DemoConfig {
+    /// Reads `--config FILE`.
+    fn load(path: &Path) -> anyhow::Result<Self> {
+        let origin = || format!("--config {}", path.display());
+        let text = std::fs::read_to_string(path).with_context(origin)?;
+        let table: toml::Table = toml::from_str(&text).with_context(origin)?;
+        if let Some(world) = table.get("world").and_then(|w| w.as_table()) {
+            for key in ["seed", "pile"] {
+                ensure!(
+                    !world.contains_key(key),
+                    "--config {}: `world.{key}` is set by --{} on the command line, not in the file",
+                    path.display(),
+                    if key == "seed" { "seed" } else { "objects" }
+                );
+            }
+        }
+        let config: Self = table.try_into().with_context(origin)?;
+        config.validate().map_err(|e| anyhow::anyhow!("--config {}: {e}", path.display()))?;
+        Ok(config)
+    }
+
+    fn validate(&self) -> Result<(), String> {
+        self.world.validate().map_err(|e| format!("world: {e}"))?;
+        self.grasp.validate().map_err(|e| format!("grasp: {e}"))?;
+        self.closing.validate().map_err(|e| format!("closing: {e}"))?;
+        self.perception.validate().map_err(|e| format!("perception: {e}"))?;
+        self.inhand.validate().map_err(|e| format!("inhand: {e}"))?;
+        if !(self.contact_stop_force_n.is_finite() && self.contact_stop_force_n > 0.0) {
+            return Err(format!(
+                "`contact_stop_force_n` must be a positive force in newtons, got {}",
+                self.contact_stop_force_n
+            ));
+        }
+        if !(self.sense_wait_s.is_finite() && self.sense_wait_s >= 0.0) {
+            return Err(format!("`sense_wait_s` must be ≥ 0 seconds, got {}", self.sense_wait_s));
+        }
+        Ok(())
+    }
+
+    /// A digest of the parameters for the run header, so that `--resume` refuses other ones.
+    fn digest(&self) -> String {
+        let text = serde_json::to_string(self).expect("plain numbers serialise");
+        format!("{:016x}", pinch_classify::checkpoint::fnv1a64(text.as_bytes()))
+    }
 }
 
 /// The shipped model: `models/` under the current folder, else the repository's.
@@ -82,8 +166,8 @@ fn bins(world: &SimWorld) -> BinLayout {
 }
 
 /// The tactile closing of the run (None: close to a fixed separation).
-fn closing(position_closing: bool) -> Option<TactileClosing> {
-    (!position_closing).then(TactileClosing::default)
+fn closing(args: &Args, config: &DemoConfig) -> Option<TactileClosing> {
+    (!args.position_closing).then_some(config.closing)
 }
 
 /// The closing in the run header, with the parameters a resume must not change.
@@ -95,25 +179,21 @@ fn closing_name(closing: Option<&TactileClosing>) -> String {
     }
 }
 
-fn pipeline_config(
-    world: &SimWorld,
-    use_both_sensors: bool,
-    tactile_closing: Option<TactileClosing>,
-) -> anyhow::Result<PipelineConfig> {
+fn pipeline_config(world: &SimWorld, args: &Args, config: &DemoConfig) -> anyhow::Result<PipelineConfig> {
     let model = world.gripper().model();
     let bowl = &world.config().bowl;
     Ok(PipelineConfig {
-        grasp: GraspConfig::default(),
+        grasp: config.grasp,
         bowl: BowlRegion { rim_centre_w: bowl.rim_centre_w(), rim_radius_m: 0.5 * bowl.rim_diameter_m },
         flange_to_gripper: world.gripper().mount(),
         open_posture: model.facing_posture(0.045)?,
         closed_posture: model.facing_posture(0.026)?,
-        contact_stop_force_n: 8.0,
-        sense_wait_s: 0.3,
-        tactile_closing,
+        contact_stop_force_n: config.contact_stop_force_n,
+        sense_wait_s: config.sense_wait_s,
+        tactile_closing: closing(args, config),
         max_detect_frames: 5,
         reject_labels: REJECT_LABELS.to_vec(),
-        use_both_sensors,
+        use_both_sensors: !args.one_sensor,
         bins: bins(world),
     })
 }
@@ -159,19 +239,28 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let calibration = Calibration::densetact_default();
     let classifier = Classifier::load(&ModelFiles::new(&model_path), Some(&calibration))
         .with_context(|| format!("--model {}", model_path.display()))?;
+    let config = match &args.config {
+        Some(path) => DemoConfig::load(path)?,
+        None => DemoConfig::default(),
+    };
     check_writable(&args.out)?;
     let sensors = if args.one_sensor { "right" } else { "both" };
-    let header = RunHeader::new(format!(
+    let mut configuration = format!(
         "sim seed={} pile={pile} model-weights-fnv1a={} act-on={sensors} closing={}",
         args.seed,
         classifier.meta().weights_fnv1a,
-        closing_name(closing(args.position_closing).as_ref())
-    ));
+        closing_name(closing(&args, &config).as_ref())
+    );
+    // Runs on the built-in parameters keep the header they always had.
+    if config != DemoConfig::default() {
+        configuration.push_str(&format!(" config-fnv1a={}", config.digest()));
+    }
+    let header = RunHeader::new(configuration);
     let records_path = args.out.join("records.jsonl");
     let (mut writer, mut records) = open_records(&records_path, &header, args.resume)?;
     let started = Instant::now();
     if records.len() < args.attempts {
-        let mut cell = DemoCell::build(&args, &pile, &calibration, &records, classifier)?;
+        let mut cell = DemoCell::build(&args, &config, &pile, &calibration, &records, classifier)?;
         cell.run(&args, &mut writer, &mut records)?;
     } else {
         eprintln!("{} already holds {} attempts: rewriting the report", records_path.display(), records.len());
@@ -218,19 +307,20 @@ impl DemoCell {
     /// Drops the pile, takes out what the finished `records` took out, and wires the pipeline.
     fn build(
         args: &Args,
+        demo: &DemoConfig,
         pile: &PileSpec,
         calibration: &Calibration,
         records: &[AttemptRecord],
         classifier: Classifier,
     ) -> anyhow::Result<Self> {
         eprintln!("dropping the pile ({} objects) into the bowl…", pile.total());
-        let config = WorldConfig { seed: args.seed, pile: pile.clone(), ..WorldConfig::default() };
+        let config = WorldConfig { seed: args.seed, pile: pile.clone(), ..demo.world.clone() };
         let mut world = SimWorld::new(config, calibration.clone()).context("building the simulated cell")?;
         for index in records.iter().flat_map(left_bowl_indices) {
             world.remove_object(index);
         }
-        let config = pipeline_config(&world, !args.one_sensor, closing(args.position_closing))?;
-        let controller = InHandController::new(InHandConfig::default(), world.gripper().model().clone())?;
+        let config = pipeline_config(&world, args, demo)?;
+        let controller = InHandController::new(demo.inhand.clone(), world.gripper().model().clone())?;
         let sim = SimCell::new(world);
         let cell = Cell {
             arm: Box::new(sim.arm()),
@@ -242,7 +332,7 @@ impl DemoCell {
             ground_truth: Some(Box::new(sim.ground_truth())),
         };
         let algorithms = Algorithms {
-            perceiver: Perceiver::new(calibration, PerceptionConfig::default())?,
+            perceiver: Perceiver::new(calibration, demo.perception)?,
             controller,
             classifier: Box::new(classifier),
         };
@@ -304,4 +394,36 @@ fn print_summary(report: &RunReport, path: &Path) {
     }
     println!("paper: success 88 % (198 of 225), 12 failed grasps, 12 two screws or a plane");
     println!("{:.2} s per attempt; report: {}", report.mean_attempt_wall_s, path.display());
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn load(text: &str) -> anyhow::Result<DemoConfig> {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("cell.toml");
+        std::fs::write(&path, text).unwrap();
+        DemoConfig::load(&path)
+    }
+
+    #[test]
+    fn a_config_file_changes_only_what_it_names() {
+        let config =
+            load("contact_stop_force_n = 5.0\n[grasp]\ngrasp_depth_m = 0.002\n[world.gel]\nfriction = 0.8\n").unwrap();
+        let mut expected = DemoConfig { contact_stop_force_n: 5.0, ..DemoConfig::default() };
+        expected.grasp.grasp_depth_m = 0.002;
+        expected.world.gel.friction = 0.8;
+        assert_eq!(config, expected);
+        assert_ne!(config.digest(), DemoConfig::default().digest());
+        assert_eq!(load("").unwrap(), DemoConfig::default());
+    }
+
+    #[test]
+    fn a_closing_that_cannot_close_is_refused() {
+        let err = load("[closing]\nstart_separation_m = 0.02\nmin_separation_m = 0.03\n").unwrap_err();
+        assert!(err.to_string().contains("closing: `min_separation_m`"), "{err}");
+        let err = load("[closing]\nstep_m = 0.0\n").unwrap_err();
+        assert!(err.to_string().contains("`step_m` must be > 0"), "{err}");
+    }
 }
