@@ -92,6 +92,11 @@ pub struct TactileClosing {
     /// Separation the fingers close to at most, metres.
     pub min_separation_m: f64,
     pub step_m: f64,
+    /// How much further the fingers close after the first sensed contact, metres. 0: stop
+    /// where the contact was sensed. Measured over 90 attempts of `pinch demo --attempts 30`
+    /// on seeds 0, 1 and 3 each: a 1 mm squeeze rejected 15 attempts as two objects and
+    /// succeeded in 31 (both fingertips), 0 mm rejected 5 and succeeded in 36. Pressing on
+    /// past the first dent pinches the neighbours in the gels' lens too.
     pub squeeze_m: f64,
     /// Only a cluster whose contact estimate lies within this angle of the gel's apex (+z of
     /// the fingertip frame, towards the other fingertip) counts as contact; None: any cluster.
@@ -146,7 +151,7 @@ impl Default for TactileClosing {
             start_separation_m: 0.040,
             min_separation_m: 0.026,
             step_m: 0.001,
-            squeeze_m: 0.001,
+            squeeze_m: 0.0,
             pinch_cone_rad: Some(45f64.to_radians()),
         }
     }
@@ -438,7 +443,9 @@ impl Pipeline {
         let q = posture(squeezed, self.algorithms.controller.gripper())?;
         self.cell.gripper.set_joint_targets(&q).map_err(at)?;
         let mm = |m: f64| m * 1e3;
-        Ok(if contact {
+        Ok(if contact && squeezed == separation {
+            format!(" (pinch contact at {:.1} mm)", mm(separation))
+        } else if contact {
             format!(" (pinch contact at {:.1} mm, squeezed to {:.1} mm)", mm(separation), mm(squeezed))
         } else {
             format!(" (no pinch contact down to {:.1} mm)", mm(squeezed))

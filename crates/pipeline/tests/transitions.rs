@@ -326,7 +326,7 @@ fn tactile_closing_stops_at_the_first_sensed_contact_and_squeezes() {
         fail_on_move: None,
     };
     let mut p = pipeline(script, &log);
-    let closing = TactileClosing { step_m: 0.0005, ..TactileClosing::default() };
+    let closing = TactileClosing { step_m: 0.0005, squeeze_m: 0.001, ..TactileClosing::default() };
     p.config.tactile_closing = Some(closing);
     let (record, _) = p.run_attempt(0, Start::Initial);
     assert_eq!(record.outcome, Outcome::Sorted { label: 5 });
@@ -346,7 +346,7 @@ fn tactile_closing_ignores_the_pile_pressed_into_the_gels_underside() {
     let script =
         Script { camera: vec![true], right: vec![under, under, pinched, CENTRED], labels: vec![5], fail_on_move: None };
     let mut p = pipeline(script, &log);
-    p.config.tactile_closing = Some(TactileClosing::default());
+    p.config.tactile_closing = Some(TactileClosing { squeeze_m: 0.001, ..TactileClosing::default() });
     let (record, _) = p.run_attempt(0, Start::Initial);
     assert_eq!(record.outcome, Outcome::Sorted { label: 5 });
     let model = GripperModel::pinch().unwrap();
@@ -357,4 +357,28 @@ fn tactile_closing_ignores_the_pile_pressed_into_the_gels_underside() {
     assert_eq!(entries[start..start + 4], expected[..], "two frames pressed from below, pinch at 38 mm, squeeze 1 mm");
     let grasp = record.states.iter().find(|v| v.state == State::Grasp).unwrap();
     assert!(grasp.exit_reason.contains("pinch contact at 38.0 mm, squeezed to 37.0 mm"), "{}", grasp.exit_reason);
+}
+
+#[test]
+fn the_default_closing_stops_where_it_senses_the_pinch() {
+    let log = Log::default();
+    let pinched = Touch::Dent { offset_rad: 20f64.to_radians() };
+    let script = Script {
+        camera: vec![true],
+        right: vec![Touch::Nothing, pinched, CENTRED],
+        labels: vec![5],
+        fail_on_move: None,
+    };
+    let mut p = pipeline(script, &log);
+    p.config.tactile_closing = Some(TactileClosing::default());
+    let (record, _) = p.run_attempt(0, Start::Initial);
+    assert_eq!(record.outcome, Outcome::Sorted { label: 5 });
+    let model = GripperModel::pinch().unwrap();
+    let q2 = |s: f64| format!("gripper targets q2={:.6}", model.facing_posture(s).unwrap()[1]);
+    let expected: Vec<String> = [0.040, 0.039, 0.039].into_iter().map(q2).collect();
+    let entries = log.lock().unwrap().clone();
+    let start = entries.iter().position(|e| *e == expected[0]).expect("closing starts at 40 mm");
+    assert_eq!(entries[start..start + 3], expected[..], "one empty frame, pinch at 39 mm, held there");
+    let grasp = record.states.iter().find(|v| v.state == State::Grasp).unwrap();
+    assert!(grasp.exit_reason.contains("(pinch contact at 39.0 mm)"), "{}", grasp.exit_reason);
 }

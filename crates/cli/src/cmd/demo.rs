@@ -172,11 +172,9 @@ fn closing(args: &Args, config: &DemoConfig) -> Option<TactileClosing> {
 
 /// The closing in the run header, with the parameters a resume must not change.
 fn closing_name(closing: Option<&TactileClosing>) -> String {
-    match closing.map(|c| c.pinch_cone_rad) {
-        None => "position".into(),
-        Some(Some(cone)) => format!("tactile-cone{:.0}", cone.to_degrees()),
-        Some(None) => "tactile".into(),
-    }
+    let Some(closing) = closing else { return "position".into() };
+    let cone = closing.pinch_cone_rad.map_or(String::new(), |c| format!("-cone{:.0}", c.to_degrees()));
+    format!("tactile{cone}-squeeze{:.1}mm", closing.squeeze_m * 1e3)
 }
 
 fn pipeline_config(world: &SimWorld, args: &Args, config: &DemoConfig) -> anyhow::Result<PipelineConfig> {
