@@ -27,7 +27,7 @@ use std::time::Instant;
 #[derive(clap::Args)]
 pub struct Args {
     /// Grasp attempts (225: the paper's experiment; the default fits in about two minutes).
-    #[arg(long, default_value_t = 10)]
+    #[arg(long, default_value_t = 8)]
     attempts: usize,
     /// Seed of the pile and of every sensor's noise.
     #[arg(long, default_value_t = 0)]
