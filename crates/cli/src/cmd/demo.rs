@@ -26,7 +26,7 @@ use std::time::Instant;
 
 #[derive(clap::Args)]
 pub struct Args {
-    /// Grasp attempts (225: the paper's experiment; the default fits in about two minutes).
+    /// Grasp attempts (225: the paper's experiment; the default takes under three minutes).
     #[arg(long, default_value_t = 8)]
     attempts: usize,
     /// Seed of the pile and of every sensor's noise.
@@ -249,7 +249,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         classifier.meta().weights_fnv1a,
         closing_name(closing(&args, &config).as_ref())
     );
-    // Runs on the built-in parameters keep the header they always had.
+    // A run on the built-in parameters names no digest, so its header reads as before `--config`.
     if config != DemoConfig::default() {
         configuration.push_str(&format!(" config-fnv1a={}", config.digest()));
     }
