@@ -54,6 +54,7 @@ enum Command {
 }
 
 fn main() -> std::process::ExitCode {
+    die_quietly_on_a_closed_pipe();
     let cli = Cli::parse();
     init_logging(&cli.log);
     let result = match cli.command {
@@ -78,6 +79,17 @@ fn main() -> std::process::ExitCode {
             eprintln!("error: {err:#}");
             std::process::ExitCode::FAILURE
         }
+    }
+}
+
+/// `pinch dataset stats DIR | head` closes our stdout early. Rust ignores SIGPIPE, so the next
+/// `println!` fails with EPIPE and panics; a command-line tool should instead end quietly, as
+/// `cat` does. std has no stable switch for this (`-Zon-broken-pipe` is nightly), hence libc.
+fn die_quietly_on_a_closed_pipe() {
+    #[cfg(unix)]
+    // SAFETY: called first thing in main, before any thread exists; SIG_DFL is a valid handler.
+    unsafe {
+        libc::signal(libc::SIGPIPE, libc::SIG_DFL);
     }
 }
 
