@@ -104,16 +104,16 @@ impl DemoConfig {
         let table: toml::Table = toml::from_str(&text).with_context(origin)?;
         if let Some(world) = table.get("world").and_then(|w| w.as_table()) {
             for key in ["seed", "pile"] {
+                let flag = if key == "seed" { "seed" } else { "objects" };
                 ensure!(
                     !world.contains_key(key),
-                    "--config {}: `world.{key}` is set by --{} on the command line, not in the file",
-                    path.display(),
-                    if key == "seed" { "seed" } else { "objects" }
+                    "{}: `world.{key}` is set by --{flag} on the command line, not in the file",
+                    origin()
                 );
             }
         }
         let config: Self = table.try_into().with_context(origin)?;
-        config.validate().map_err(|e| anyhow::anyhow!("--config {}: {e}", path.display()))?;
+        config.validate().map_err(|e| anyhow::anyhow!("{}: {e}", origin()))?;
         Ok(config)
     }
 
