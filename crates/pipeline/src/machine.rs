@@ -123,11 +123,11 @@ impl TactileClosing {
                 self.min_separation_m, self.start_separation_m
             ));
         }
-        if !(self.step_m.is_finite() && self.step_m > 0.0 && self.squeeze_m.is_finite() && self.squeeze_m >= 0.0) {
-            return Err(format!(
-                "`step_m` must be > 0 and `squeeze_m` ≥ 0, got {} and {}",
-                self.step_m, self.squeeze_m
-            ));
+        if !(self.step_m.is_finite() && self.step_m > 0.0) {
+            return Err(format!("`step_m` must be a positive length in metres, got {}", self.step_m));
+        }
+        if !(self.squeeze_m.is_finite() && self.squeeze_m >= 0.0) {
+            return Err(format!("`squeeze_m` must be a length ≥ 0 in metres, got {}", self.squeeze_m));
         }
         match self.pinch_cone_rad {
             Some(cone) if !(cone.is_finite() && cone > 0.0) => {
@@ -416,21 +416,24 @@ impl Pipeline {
         }
     }
 
+    /// Commands the fingertips to face each other at `separation_m`.
+    fn close_to(&mut self, separation_m: f64) -> Result<(), PipelineError> {
+        let q = self.algorithms.controller.gripper().facing_posture(separation_m).map_err(|e| {
+            PipelineError::Algorithm {
+                state: State::Grasp,
+                detail: format!("closing posture at {separation_m} m: {e}"),
+            }
+        })?;
+        self.cell.gripper.set_joint_targets(&q).map_err(device(State::Grasp))
+    }
+
     /// See [`TactileClosing`]. Each right-sensor capture lets the fingers move for one frame.
     /// Contact is a cluster on the right fingertip inside the pinch cone. Returns where the
     /// closing stopped, for the grasp's exit reason.
     fn close_until_sensed(&mut self, closing: &TactileClosing) -> Result<String, PipelineError> {
-        let at = device(State::Grasp);
-        let posture = |s: f64, model: &pinch_kinematics::GripperModel| {
-            model.facing_posture(s).map_err(|e| PipelineError::Algorithm {
-                state: State::Grasp,
-                detail: format!("closing posture at {s} m: {e}"),
-            })
-        };
         let mut separation = closing.start_separation_m;
         let contact = loop {
-            let q = posture(separation, self.algorithms.controller.gripper())?;
-            self.cell.gripper.set_joint_targets(&q).map_err(at)?;
+            self.close_to(separation)?;
             let (_, perception) = self.sense(Fingertip::Right, State::Grasp)?;
             let sensed = perception.clusters.iter().any(|c| closing.counts_as_pinch(&c.contact_m));
             if sensed || separation <= closing.min_separation_m {
@@ -440,8 +443,7 @@ impl Pipeline {
         };
         let squeezed = (separation - closing.squeeze_m).max(closing.min_separation_m);
         tracing::debug!(contact_at_m = separation, squeezed_to_m = squeezed, "tactile closing");
-        let q = posture(squeezed, self.algorithms.controller.gripper())?;
-        self.cell.gripper.set_joint_targets(&q).map_err(at)?;
+        self.close_to(squeezed)?;
         let mm = |m: f64| m * 1e3;
         Ok(if contact && squeezed == separation {
             format!(" (pinch contact at {:.1} mm)", mm(separation))

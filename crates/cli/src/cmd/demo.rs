@@ -422,6 +422,8 @@ mod tests {
         let err = load("[closing]\nstart_separation_m = 0.02\nmin_separation_m = 0.03\n").unwrap_err();
         assert!(err.to_string().contains("closing: `min_separation_m`"), "{err}");
         let err = load("[closing]\nstep_m = 0.0\n").unwrap_err();
-        assert!(err.to_string().contains("`step_m` must be > 0"), "{err}");
+        assert!(err.to_string().contains("`step_m` must be a positive length"), "{err}");
+        let err = load("[closing]\nsqueeze_m = -0.001\n").unwrap_err();
+        assert!(err.to_string().contains("`squeeze_m` must be a length ≥ 0"), "{err}");
     }
 }
