@@ -67,6 +67,12 @@ pub struct PipelineConfig {
     pub sense_wait_s: f64,
     /// Close under tactile feedback (None: command `closed_posture` at once).
     pub tactile_closing: Option<TactileClosing>,
+    /// Right-sensor frames without a contact in a row after which in-hand control counts the
+    /// object as lost (1: the first such frame, the paper's behaviour). The fingers hold still
+    /// over the frames before it, which rides out frames a real sensor drops. In simulation 3
+    /// gave no gain: on seed 1, 4 of 30 attempts were lost in control against 5, and the later
+    /// attempts, on a pile that had diverged, succeeded in 11 against 17.
+    pub control_lost_frames: usize,
     /// Inadequate depth frames tolerated in a row before the safe stop.
     pub max_detect_frames: usize,
     /// Labels that send the machine back to `initial` (21: two screws, 22: plane/nothing).
@@ -482,7 +488,7 @@ impl Pipeline {
 
     fn control(&mut self, scratch: &mut Scratch) -> Result<Step, PipelineError> {
         let at = device(State::Control);
-        let mut steps = 0;
+        let (mut steps, mut missed) = (0, 0);
         loop {
             let state = self.cell.gripper.joint_state().map_err(at)?;
             let q = state.gripper_positions().ok_or_else(|| PipelineError::Algorithm {
@@ -493,6 +499,11 @@ impl Pipeline {
             let measurement = perception
                 .largest()
                 .map(|c| ContactMeasurement { p_obj_tip_m: c.contact_m, deformation_m: c.deformation_depth_m });
+            missed = if measurement.is_some() { 0 } else { missed + 1 };
+            if measurement.is_none() && missed < self.config.control_lost_frames {
+                self.cell.clock.wait(self.algorithms.controller.config().dt_s).map_err(at)?;
+                continue;
+            }
             match self.algorithms.controller.step(&q, measurement.as_ref()) {
                 Ok(step) if step.converged => {
                     scratch.control_steps = Some(steps);

@@ -203,6 +203,7 @@ fn pipeline(script: Script, log: &Log) -> Pipeline {
         contact_stop_force_n: 8.0,
         sense_wait_s: 0.3,
         tactile_closing: None,
+        control_lost_frames: 1,
         max_detect_frames: 4,
         reject_labels: vec![21, 22],
         use_both_sensors: false,
@@ -381,4 +382,22 @@ fn the_default_closing_stops_where_it_senses_the_pinch() {
     assert_eq!(entries[start..start + 3], expected[..], "one empty frame, pinch at 39 mm, held there");
     let grasp = record.states.iter().find(|v| v.state == State::Grasp).unwrap();
     assert!(grasp.exit_reason.contains("(pinch contact at 39.0 mm)"), "{}", grasp.exit_reason);
+}
+
+#[test]
+fn control_rides_out_frames_without_a_contact_up_to_its_limit() {
+    let off_centre = Touch::Dent { offset_rad: 0.35 };
+    let script = || Script {
+        camera: vec![true],
+        right: vec![off_centre, off_centre, Touch::Nothing, Touch::Nothing, CENTRED],
+        labels: vec![5],
+        fail_on_move: None,
+    };
+    for (lost_frames, expected) in [(3, Outcome::Sorted { label: 5 }), (2, Outcome::LostInControl)] {
+        let log = Log::default();
+        let mut p = pipeline(script(), &log);
+        p.config.control_lost_frames = lost_frames;
+        let (record, _) = p.run_attempt(0, Start::Initial);
+        assert_eq!(record.outcome, expected, "two empty frames with control_lost_frames = {lost_frames}");
+    }
 }

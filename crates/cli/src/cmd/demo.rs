@@ -58,7 +58,8 @@ pub struct Args {
     #[arg(long)]
     json: bool,
     /// TOML file overriding the cell's parameters: sections `world`, `grasp`, `closing`,
-    /// `perception`, `inhand`, and the keys `contact_stop_force_n` and `sense_wait_s`; anything
+    /// `perception`, `inhand`, and the keys `contact_stop_force_n`, `sense_wait_s` and
+    /// `control_lost_frames`; anything
     /// left out keeps its default (see [`DemoConfig`]).
     #[arg(long)]
     config: Option<PathBuf>,
@@ -80,6 +81,8 @@ pub struct DemoConfig {
     pub contact_stop_force_n: f64,
     /// Settling time after the lift before the fingertips are read, seconds.
     pub sense_wait_s: f64,
+    /// Frames without a contact in a row that end in-hand control as lost.
+    pub control_lost_frames: usize,
 }
 
 impl Default for DemoConfig {
@@ -92,6 +95,7 @@ impl Default for DemoConfig {
             inhand: InHandConfig::default(),
             contact_stop_force_n: 8.0,
             sense_wait_s: 0.3,
+            control_lost_frames: 1,
         }
     }
 }
@@ -131,6 +135,9 @@ impl DemoConfig {
         }
         if !(self.sense_wait_s.is_finite() && self.sense_wait_s >= 0.0) {
             return Err(format!("`sense_wait_s` must be ≥ 0 seconds, got {}", self.sense_wait_s));
+        }
+        if self.control_lost_frames == 0 {
+            return Err("`control_lost_frames` must be at least 1".into());
         }
         Ok(())
     }
@@ -189,6 +196,7 @@ fn pipeline_config(world: &SimWorld, args: &Args, config: &DemoConfig) -> anyhow
         contact_stop_force_n: config.contact_stop_force_n,
         sense_wait_s: config.sense_wait_s,
         tactile_closing: closing(args, config),
+        control_lost_frames: config.control_lost_frames,
         max_detect_frames: 5,
         reject_labels: REJECT_LABELS.to_vec(),
         use_both_sensors: !args.one_sensor,
