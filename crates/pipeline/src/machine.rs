@@ -103,6 +103,9 @@ pub struct TactileClosing {
     /// on seeds 0, 1 and 3 each: a 1 mm squeeze rejected 15 attempts as two objects and
     /// succeeded in 31 (both fingertips), 0 mm rejected 5 and succeeded in 36. Pressing on
     /// past the first dent pinches the neighbours in the gels' lens too.
+    /// Squeezing 1 mm further only once the object was lifted clear of the pile did not help
+    /// either: on seed 1, 5 of 30 attempts succeeded against 17, and 7 single objects were
+    /// misclassified, against none, since the classifier saw deeper dents than it was trained on.
     pub squeeze_m: f64,
     /// Only a cluster whose contact estimate lies within this angle of the gel's apex (+z of
     /// the fingertip frame, towards the other fingertip) counts as contact; None: any cluster.
