@@ -59,8 +59,7 @@ pub struct Args {
     json: bool,
     /// TOML file overriding the cell's parameters: sections `world`, `grasp`, `closing`,
     /// `perception`, `inhand`, and the keys `contact_stop_force_n`, `sense_wait_s` and
-    /// `control_lost_frames`; anything
-    /// left out keeps its default (see [`DemoConfig`]).
+    /// `control_lost_frames`; anything left out keeps its default (see [`DemoConfig`]).
     #[arg(long)]
     config: Option<PathBuf>,
 }
@@ -136,8 +135,11 @@ impl DemoConfig {
         if !(self.sense_wait_s.is_finite() && self.sense_wait_s >= 0.0) {
             return Err(format!("`sense_wait_s` must be ≥ 0 seconds, got {}", self.sense_wait_s));
         }
-        if self.control_lost_frames == 0 {
-            return Err("`control_lost_frames` must be at least 1".into());
+        if !(1..=self.inhand.max_steps).contains(&self.control_lost_frames) {
+            return Err(format!(
+                "`control_lost_frames` must be from 1 to the in-hand step limit {}, got {}",
+                self.inhand.max_steps, self.control_lost_frames
+            ));
         }
         Ok(())
     }
@@ -433,5 +435,17 @@ mod tests {
         assert!(err.to_string().contains("`step_m` must be a positive length"), "{err}");
         let err = load("[closing]\nsqueeze_m = -0.001\n").unwrap_err();
         assert!(err.to_string().contains("`squeeze_m` must be a length ≥ 0"), "{err}");
+    }
+
+    #[test]
+    fn control_lost_frames_must_lie_within_the_step_limit() {
+        for text in ["control_lost_frames = 0\n", "control_lost_frames = 201\n"] {
+            let err = load(text).unwrap_err();
+            assert!(
+                err.to_string().contains("`control_lost_frames` must be from 1 to the in-hand step limit 200"),
+                "{err}"
+            );
+        }
+        assert_eq!(load("control_lost_frames = 3\n").unwrap().control_lost_frames, 3);
     }
 }
