@@ -122,7 +122,11 @@ pub struct TactileClosing {
 
 impl TactileClosing {
     pub fn validate(&self) -> Result<(), String> {
-        let lengths = [("start_separation_m", self.start_separation_m), ("min_separation_m", self.min_separation_m)];
+        let lengths = [
+            ("start_separation_m", self.start_separation_m),
+            ("min_separation_m", self.min_separation_m),
+            ("step_m", self.step_m),
+        ];
         if let Some((name, v)) = lengths.iter().find(|(_, v)| !(v.is_finite() && *v > 0.0)) {
             return Err(format!("`{name}` must be a positive length in metres, got {v}"));
         }
@@ -131,9 +135,6 @@ impl TactileClosing {
                 "`min_separation_m` ({}) must not exceed `start_separation_m` ({})",
                 self.min_separation_m, self.start_separation_m
             ));
-        }
-        if !(self.step_m.is_finite() && self.step_m > 0.0) {
-            return Err(format!("`step_m` must be a positive length in metres, got {}", self.step_m));
         }
         if !(self.squeeze_m.is_finite() && self.squeeze_m >= 0.0) {
             return Err(format!("`squeeze_m` must be a length ≥ 0 in metres, got {}", self.squeeze_m));
