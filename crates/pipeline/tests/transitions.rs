@@ -316,6 +316,21 @@ fn a_device_error_mid_run_ends_in_the_safe_stop_with_intact_records() {
     assert!(log.lock().unwrap().contains(&"gripper safe stop".to_string()));
 }
 
+/// Asserts that the gripper's targets, from the closing's first command on, face the fingertips
+/// at `separations_m` in turn.
+fn assert_closing_targets(log: &Log, separations_m: &[f64], why: &str) {
+    let model = GripperModel::pinch().unwrap();
+    let q2 = |s: f64| format!("gripper targets q2={:.6}", model.facing_posture(s).unwrap()[1]);
+    let expected: Vec<String> = separations_m.iter().map(|&s| q2(s)).collect();
+    let entries = log.lock().unwrap().clone();
+    let start = entries.iter().position(|e| *e == expected[0]).expect("closing starts at 40 mm");
+    assert_eq!(entries[start..start + expected.len()], expected[..], "{why}");
+}
+
+fn grasp_visit(record: &AttemptRecord) -> &pinch_pipeline::StateVisit {
+    record.states.iter().find(|v| v.state == State::Grasp).unwrap()
+}
+
 #[test]
 fn tactile_closing_stops_at_the_first_sensed_contact_and_squeezes() {
     let log = Log::default();
@@ -331,12 +346,11 @@ fn tactile_closing_stops_at_the_first_sensed_contact_and_squeezes() {
     p.config.tactile_closing = Some(closing);
     let (record, _) = p.run_attempt(0, Start::Initial);
     assert_eq!(record.outcome, Outcome::Sorted { label: 5 });
-    let model = GripperModel::pinch().unwrap();
-    let q2 = |s: f64| format!("gripper targets q2={:.6}", model.facing_posture(s).unwrap()[1]);
-    let expected: Vec<String> = [0.040, 0.0395, 0.039, 0.0385, 0.0375].into_iter().map(q2).collect();
-    let entries = log.lock().unwrap().clone();
-    let start = entries.iter().position(|e| *e == expected[0]).expect("closing starts at 40 mm");
-    assert_eq!(entries[start..start + 5], expected[..], "three empty frames, contact at 38.5 mm, squeeze 1 mm");
+    assert_closing_targets(
+        &log,
+        &[0.040, 0.0395, 0.039, 0.0385, 0.0375],
+        "three empty frames, contact at 38.5 mm, squeeze 1 mm",
+    );
 }
 
 #[test]
@@ -350,13 +364,12 @@ fn tactile_closing_ignores_the_pile_pressed_into_the_gels_underside() {
     p.config.tactile_closing = Some(TactileClosing { squeeze_m: 0.001, ..TactileClosing::default() });
     let (record, _) = p.run_attempt(0, Start::Initial);
     assert_eq!(record.outcome, Outcome::Sorted { label: 5 });
-    let model = GripperModel::pinch().unwrap();
-    let q2 = |s: f64| format!("gripper targets q2={:.6}", model.facing_posture(s).unwrap()[1]);
-    let expected: Vec<String> = [0.040, 0.039, 0.038, 0.037].into_iter().map(q2).collect();
-    let entries = log.lock().unwrap().clone();
-    let start = entries.iter().position(|e| *e == expected[0]).expect("closing starts at 40 mm");
-    assert_eq!(entries[start..start + 4], expected[..], "two frames pressed from below, pinch at 38 mm, squeeze 1 mm");
-    let grasp = record.states.iter().find(|v| v.state == State::Grasp).unwrap();
+    assert_closing_targets(
+        &log,
+        &[0.040, 0.039, 0.038, 0.037],
+        "two frames pressed from below, pinch at 38 mm, squeeze 1 mm",
+    );
+    let grasp = grasp_visit(&record);
     assert!(grasp.exit_reason.contains("pinch contact at 38.0 mm, squeezed to 37.0 mm"), "{}", grasp.exit_reason);
 }
 
@@ -374,13 +387,8 @@ fn the_default_closing_stops_where_it_senses_the_pinch() {
     p.config.tactile_closing = Some(TactileClosing::default());
     let (record, _) = p.run_attempt(0, Start::Initial);
     assert_eq!(record.outcome, Outcome::Sorted { label: 5 });
-    let model = GripperModel::pinch().unwrap();
-    let q2 = |s: f64| format!("gripper targets q2={:.6}", model.facing_posture(s).unwrap()[1]);
-    let expected: Vec<String> = [0.040, 0.039, 0.039].into_iter().map(q2).collect();
-    let entries = log.lock().unwrap().clone();
-    let start = entries.iter().position(|e| *e == expected[0]).expect("closing starts at 40 mm");
-    assert_eq!(entries[start..start + 3], expected[..], "one empty frame, pinch at 39 mm, held there");
-    let grasp = record.states.iter().find(|v| v.state == State::Grasp).unwrap();
+    assert_closing_targets(&log, &[0.040, 0.039, 0.039], "one empty frame, pinch at 39 mm, held there");
+    let grasp = grasp_visit(&record);
     assert!(grasp.exit_reason.contains("(pinch contact at 39.0 mm)"), "{}", grasp.exit_reason);
 }
 
