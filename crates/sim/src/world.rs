@@ -21,12 +21,17 @@
 //!   settled pile is at rest, so this is what it does; it also keeps rapier's residual creep of a
 //!   many-body stack of millimetre objects (measured ≈ 0.3 mm/s at 1 ms steps: the pile never
 //!   quite falls asleep) from accumulating while the gripper is away.
-//! - **Active region**: while rapier steps, the objects within `active_radius_m` of the point
-//!   between the fingertips (refreshed every 50 ms, and always including objects faster than
-//!   5 cm/s) are dynamic and the rest of the pile is fixed in place. The gel reaches 15.5 mm
-//!   around each fingertip; what lies farther is moved within an attempt only through chains of
-//!   contacts, which a settled pile barely transmits. After the lift only the held objects stay
-//!   active. This bounds a step's cost by the neighbourhood, not by the pile.
+//! - **Active region**: while rapier steps, the objects whose bounding sphere comes within
+//!   `active_margin_m` of either gel hemisphere, and objects faster than 5 cm/s, are dynamic;
+//!   the rest of the pile is fixed in place. Objects are activated as soon as they enter that
+//!   reach, and fixed again at a refresh every 50 ms. The gel can only touch an active object,
+//!   and the margin (10 mm) lets the first ring of neighbours give way to what the gel pushes;
+//!   what lies farther is moved within an attempt only through chains of contacts, which a
+//!   settled pile barely transmits. After the lift only the held objects stay active. This
+//!   bounds a step's cost by the fingertips' neighbourhood, not by the pile. (At the first grasp
+//!   of the default pile, seed 0, the fingertips' reach holds about 210 of the 450 objects; the
+//!   earlier region, a sphere of 60 mm around the point between the fingertips, held about 350,
+//!   and the grasp took about 30 % longer.)
 //!
 //! Frames and units are DESIGN.md's: `W` z up with the table top at z = 0, SI throughout.
 
@@ -254,9 +259,16 @@ pub struct WorldConfig {
     /// ... and for this long after the gripper was last near or an object last touched a gel,
     /// seconds, so that released objects come to rest.
     pub linger_s: f64,
-    /// While rapier is stepped, objects farther than this from the point between the fingertips are
-    /// held fixed (module docs), metres.
-    pub active_radius_m: f64,
+    /// The fastest rapier pushes overlapping objects apart, m/s (its `max_corrective_velocity`;
+    /// the default is rapier's, 3 length units per second). With it, a pile pressed by the
+    /// fingertips churns: over the 2 s wait after closing, half of its active objects move a
+    /// millimetre every 0.1 s, so the wait never ends early. At 2 mm/s the same pile moves less
+    /// than 0.6 mm in 0.5 s, but objects pressed by the gel then sink into the pile instead of
+    /// deforming the gel, and the tactile closing sensed no pinch in 10 of 12 attempts (seed 1).
+    pub max_corrective_speed_m_s: f64,
+    /// While rapier is stepped, an object whose bounding sphere is farther than this from both
+    /// gel hemispheres is held fixed (module docs), metres.
+    pub active_margin_m: f64,
 }
 
 impl Default for WorldConfig {
@@ -277,7 +289,8 @@ impl Default for WorldConfig {
             gripper_mount: Pose::identity(),
             near_margin_m: 0.02,
             linger_s: 0.5,
-            active_radius_m: 0.06,
+            active_margin_m: 0.01,
+            max_corrective_speed_m_s: 0.03,
         }
     }
 }
@@ -295,11 +308,16 @@ impl WorldConfig {
                 self.dt_s, self.settle_dt_s
             )));
         }
-        let positive =
-            self.settle_max_s > 0.0 && self.near_margin_m >= 0.0 && self.linger_s >= 0.0 && self.active_radius_m > 0.0;
+        let positive = self.settle_max_s > 0.0
+            && self.near_margin_m >= 0.0
+            && self.linger_s >= 0.0
+            && self.active_margin_m >= 0.0
+            && self.max_corrective_speed_m_s > 0.0;
         if self.drop_batch == 0 || !positive {
             return Err(WorldError::Config(
-                "drop_batch ≥ 1, settle_max_s > 0, near_margin_m ≥ 0, linger_s ≥ 0 and active_radius_m > 0 are required".into(),
+                "drop_batch ≥ 1, settle_max_s > 0, near_margin_m ≥ 0, linger_s ≥ 0, active_margin_m ≥ 0 and \
+                 max_corrective_speed_m_s > 0 are required"
+                    .into(),
             ));
         }
         Ok(())
@@ -388,13 +406,15 @@ impl SimWorld {
         config.validate()?;
         let mut physics = PhysicsWorld { gravity: Vector::new(0.0, 0.0, -9.81), ..PhysicsWorld::default() };
         physics.integration_parameters.dt = config.dt_s as f32;
-        physics.integration_parameters.length_unit = 0.01;
+        physics.integration_parameters.length_unit = LENGTH_UNIT_M as f32;
         // One solver substep per step: the gel impulses are applied once per step, and with
         // rapier's substeps gravity would act between them and a held object would creep by
         // (n − 1)/2n·g·dt² per step. The 1 ms step is already finer than rapier's default
         // substep (60 Hz / 4).
         physics.integration_parameters.num_solver_iterations = 1;
         physics.integration_parameters.num_internal_pgs_iterations = 4;
+        physics.integration_parameters.normalized_max_corrective_velocity =
+            (config.max_corrective_speed_m_s / LENGTH_UNIT_M) as f32;
         add_table(&mut physics);
         add_bowl(&mut physics, &config.bowl, config.object_friction);
         let model = GripperModel::pinch()?;
@@ -689,11 +709,13 @@ impl SimWorld {
         self.time_s - self.last_interaction_s < self.config.linger_s
     }
 
-    /// Makes the objects near the fingertips dynamic and fixes the others (module docs).
-    fn activate_near_gripper(&mut self) {
+    /// Makes the objects near the fingertips dynamic and, with `fix_far`, fixes the others
+    /// (module docs). Activating is cheap and done every step, so that a fast gripper never
+    /// meets a fixed object; fixing rebuilds the body and waits for the refresh.
+    fn activate_near_gripper(&mut self, fix_far: bool) {
         let (r, l) = self.gripper.fingertips_w();
-        let centre = 0.5 * (r.translation.vector + l.translation.vector);
-        let radius = self.config.active_radius_m;
+        let tips = [r.translation.vector, l.translation.vector];
+        let reach = self.calibration.radius_m() + self.config.active_margin_m;
         // Read through `&`: rapier's `IndexMut` marks a body modified, and a modified body has
         // its colliders' AABBs and contact pairs recomputed in the next step.
         let changes: Vec<(usize, bool)> = self
@@ -702,8 +724,8 @@ impl SimWorld {
                 let body = &self.physics.bodies[object.body];
                 let p = vector_from_rapier(body.translation());
                 let moving = body.is_dynamic() && body.linvel().length() > 0.05;
-                let near = (p - centre).norm() <= radius || moving;
-                (near != body.is_dynamic()).then_some((index, near))
+                let near = tips.iter().any(|t| (p - t).norm() <= reach + object.bounding_radius_m) || moving;
+                (near != body.is_dynamic() && (near || fix_far)).then_some((index, near))
             })
             .collect();
         for (index, near) in changes {
@@ -719,8 +741,9 @@ impl SimWorld {
     pub fn step(&mut self) {
         let dt = self.config.dt_s;
         let physics = self.needs_physics();
-        if physics && (!self.stepping || self.steps_taken.is_multiple_of(ACTIVE_REFRESH_STEPS)) {
-            self.activate_near_gripper();
+        if physics {
+            let refresh = !self.stepping || self.steps_taken.is_multiple_of(ACTIVE_REFRESH_STEPS);
+            self.activate_near_gripper(refresh);
         }
         self.stepping = physics;
         if !physics {
@@ -1160,8 +1183,12 @@ impl SimWorld {
     }
 }
 
-/// The active region follows the fingertips every this many rapier steps.
+/// Objects out of the fingertips' reach are fixed again every this many rapier steps.
 const ACTIVE_REFRESH_STEPS: u64 = 50;
+
+/// Rapier's length unit: its tolerances scale with it, and the objects are millimetres to
+/// centimetres across.
+const LENGTH_UNIT_M: f64 = 0.01;
 
 /// Gauss–Seidel sweeps of the fingertip friction solve per step.
 const FRICTION_SWEEPS: usize = 20;
@@ -1327,6 +1354,32 @@ mod tests {
         assert!((body.mass() - mass_before).abs() < 1e-6 * mass_before, "the catalogue mass once dynamic again");
         world.run_free(0.05);
         assert!(world.object_pose(index).translation.z < pose_before.translation.z - 1e-3, "dynamic again, it falls");
+    }
+
+    #[test]
+    fn the_active_region_is_the_reach_of_either_gel() {
+        let mut world = SimWorld::empty(WorldConfig::default(), Calibration::densetact_default()).unwrap();
+        let (right, left) = world.gripper.fingertips_w();
+        let outward = (right.translation.vector - left.translation.vector).normalize();
+        let reach = world.calibration.radius_m() + world.config.active_margin_m;
+        let bound = objects::object(3).unwrap().bounding_radius_m();
+        let place = |world: &mut SimWorld, beyond_m: f64| {
+            let at = right.translation.vector + outward * (reach + bound + beyond_m);
+            world.add_object(3, &Isometry3::translation(at.x, at.y, at.z)).unwrap()
+        };
+        let (near, far) = (place(&mut world, -0.001), place(&mut world, 0.001));
+        let dynamic = |w: &SimWorld, i: usize| w.physics.bodies[w.objects[i].body].is_dynamic();
+        world.activate_near_gripper(true);
+        assert!(dynamic(&world, near), "within the gel's reach");
+        assert!(!dynamic(&world, far), "beyond the gel's reach");
+        world.config.active_margin_m += 0.002;
+        world.activate_near_gripper(false);
+        assert!(dynamic(&world, far), "activated as soon as it is within reach");
+        world.config.active_margin_m -= 0.004;
+        world.activate_near_gripper(false);
+        assert!(dynamic(&world, near) && dynamic(&world, far), "fixed only at a refresh");
+        world.activate_near_gripper(true);
+        assert!(!dynamic(&world, near) && !dynamic(&world, far));
     }
 
     #[test]
