@@ -264,7 +264,8 @@ pub struct WorldConfig {
     /// fingertips churns: over the 2 s wait after closing, half of its active objects move a
     /// millimetre every 0.1 s, so the wait never ends early. At 2 mm/s the same pile moves less
     /// than 0.6 mm in 0.5 s, but objects pressed by the gel then sink into the pile instead of
-    /// deforming the gel, and the tactile closing sensed no pinch in 10 of 12 attempts (seed 1).
+    /// deforming the gel: over the first 12 attempts of seed 1 the tactile closing sensed no
+    /// pinch in 7, against 1–2 at the default.
     pub max_corrective_speed_m_s: f64,
     /// While rapier is stepped, an object whose bounding sphere is farther than this from both
     /// gel hemispheres is held fixed (module docs), metres.
