@@ -95,7 +95,11 @@ pub struct PipelineConfig {
 pub struct TactileClosing {
     /// Fingertip centre separation the fingers jump to before stepping, metres.
     pub start_separation_m: f64,
-    /// Separation the fingers close to at most, metres.
+    /// Separation the fingers close to at most, metres. The two 15.5 mm hemispheres meet at
+    /// 31 mm, and the simulated world has no gel–gel contact, so overlapping them much further
+    /// is not a physical grasp there: at 22 mm (9 mm of overlap), on a pile of #4 screws
+    /// (seed 0, 30 attempts), a screw stayed inside the overlap through five attempts and was
+    /// "sorted" each time without leaving the bowl, and 1 attempt succeeded against 0 at 26 mm.
     pub min_separation_m: f64,
     pub step_m: f64,
     /// How much further the fingers close after the first sensed contact, metres. 0: stop
