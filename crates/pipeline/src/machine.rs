@@ -99,7 +99,8 @@ pub struct TactileClosing {
     /// 31 mm, and the simulated world has no gel–gel contact, so overlapping them much further
     /// is not a physical grasp there: at 22 mm (9 mm of overlap), on a pile of #4 screws
     /// (seed 0, 30 attempts), a screw stayed inside the overlap through five attempts and was
-    /// "sorted" each time without leaving the bowl, and 1 attempt succeeded against 0 at 26 mm.
+    /// "sorted" each time without leaving the bowl; 1 of the 30 attempts succeeded, against 0 of
+    /// 30 at 26 mm.
     pub min_separation_m: f64,
     pub step_m: f64,
     /// How much further the fingers close after the first sensed contact, metres. 0: stop
