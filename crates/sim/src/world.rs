@@ -801,6 +801,7 @@ impl SimWorld {
     /// than `speed_m_s`, the gripper at its targets) for `hold_s`, only the clock advances for
     /// the rest, since a world at rest stays at rest.
     pub fn wait_quiescent(&mut self, seconds: f64, speed_m_s: f64, hold_s: f64) {
+        let start = self.phase_start();
         let end = self.time_s + seconds;
         let mut quiet_since: Option<f64> = None;
         while self.time_s < end {
@@ -809,11 +810,33 @@ impl SimWorld {
                 let since = *quiet_since.get_or_insert(self.time_s);
                 if self.time_s - since >= hold_s {
                     self.advance_clock(end - self.time_s);
-                    return;
+                    break;
                 }
             } else {
                 quiet_since = None;
             }
+        }
+        self.log_phase("wait", start);
+    }
+
+    fn phase_start(&self) -> PhaseStart {
+        PhaseStart { wall: std::time::Instant::now(), time_s: self.time_s, steps: self.steps_taken }
+    }
+
+    /// A debug event with what a phase (a wait or a move) cost: simulated time, rapier steps,
+    /// the objects dynamic at its end and wall time. `--log pinch_sim=debug` shows where an
+    /// attempt's time goes.
+    fn log_phase(&self, phase: &'static str, start: PhaseStart) {
+        if tracing::enabled!(tracing::Level::DEBUG) {
+            let dynamic = self.remaining().filter(|(_, o)| self.physics.bodies[o.body].is_dynamic()).count();
+            tracing::debug!(
+                phase,
+                simulated_s = self.time_s - start.time_s,
+                rapier_steps = self.steps_taken - start.steps,
+                dynamic,
+                wall_s = start.wall.elapsed().as_secs_f64(),
+                "world phase"
+            );
         }
     }
 
@@ -849,8 +872,11 @@ impl SimWorld {
 
     /// Moves the flange to `target`, stepping until it is there; false if not within `timeout_s`.
     pub fn move_flange_to(&mut self, target: &Pose, timeout_s: f64) -> bool {
+        let start = self.phase_start();
         self.gripper.move_flange_to(*target);
-        self.run_until_gripper_settled(timeout_s)
+        let reached = self.run_until_gripper_settled(timeout_s);
+        self.log_phase("move", start);
+        reached
     }
 
     /// Moves the flange towards `target` and stops once the gels push on something with
@@ -861,19 +887,24 @@ impl SimWorld {
         stop_force_n: f64,
         timeout_s: f64,
     ) -> Option<pinch_core::MoveEnd> {
+        let start = self.phase_start();
         self.gripper.move_flange_to(*target);
         let end = self.time_s + timeout_s;
+        let mut outcome = None;
         while self.time_s < end {
             if !self.gripper.flange_moving() {
-                return Some(pinch_core::MoveEnd::Reached);
+                outcome = Some(pinch_core::MoveEnd::Reached);
+                break;
             }
             if self.gel_force_n() >= stop_force_n {
                 self.gripper.hold();
-                return Some(pinch_core::MoveEnd::Contact);
+                outcome = Some(pinch_core::MoveEnd::Contact);
+                break;
             }
             self.step();
         }
-        None
+        self.log_phase("move until contact", start);
+        outcome
     }
 
     /// Steps until the gripper has reached its targets, at most `timeout_s`; true if reached.
@@ -1182,6 +1213,13 @@ impl SimWorld {
     pub fn set_joint_targets(&mut self, q: &GripperJoints) {
         self.gripper.set_joint_targets(q);
     }
+}
+
+/// Where a phase of [`SimWorld::log_phase`] began.
+struct PhaseStart {
+    wall: std::time::Instant,
+    time_s: f64,
+    steps: u64,
 }
 
 /// Objects out of the fingertips' reach are fixed again every this many rapier steps.
