@@ -172,6 +172,7 @@ fn bad_input_is_refused_before_any_motion() {
         ("[grasp]\ngrasp_depht_m = 0.002\n", "grasp_depht_m"),
         ("contact_stop_force_n = -1.0\n", "`contact_stop_force_n` must be a positive force"),
         ("[world.gel]\nfriction = -0.5\n", "friction"),
+        ("[world]\nactive_margin_m = -0.01\n", "`active_margin_m` must be finite and ≥ 0, got -0.01"),
     ];
     for (text, expected) in refused {
         let config = dir.path().join("cell.toml");

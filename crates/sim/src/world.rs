@@ -309,17 +309,21 @@ impl WorldConfig {
                 self.dt_s, self.settle_dt_s
             )));
         }
-        let positive = self.settle_max_s > 0.0
-            && self.near_margin_m >= 0.0
-            && self.linger_s >= 0.0
-            && self.active_margin_m >= 0.0
-            && self.max_corrective_speed_m_s > 0.0;
-        if self.drop_batch == 0 || !positive {
-            return Err(WorldError::Config(
-                "drop_batch ≥ 1, settle_max_s > 0, near_margin_m ≥ 0, linger_s ≥ 0, active_margin_m ≥ 0 and \
-                 max_corrective_speed_m_s > 0 are required"
-                    .into(),
-            ));
+        let at_least_zero = [
+            ("near_margin_m", self.near_margin_m),
+            ("linger_s", self.linger_s),
+            ("active_margin_m", self.active_margin_m),
+        ];
+        if let Some((name, value)) = at_least_zero.iter().find(|(_, v)| !(*v >= 0.0 && v.is_finite())) {
+            return Err(WorldError::Config(format!("`{name}` must be finite and ≥ 0, got {value}")));
+        }
+        let positive =
+            [("settle_max_s", self.settle_max_s), ("max_corrective_speed_m_s", self.max_corrective_speed_m_s)];
+        if let Some((name, value)) = positive.iter().find(|(_, v)| !(*v > 0.0 && v.is_finite())) {
+            return Err(WorldError::Config(format!("`{name}` must be finite and positive, got {value}")));
+        }
+        if self.drop_batch == 0 {
+            return Err(WorldError::Config("`drop_batch` must be at least 1, got 0".into()));
         }
         Ok(())
     }
@@ -1393,6 +1397,19 @@ mod tests {
         assert!((body.mass() - mass_before).abs() < 1e-6 * mass_before, "the catalogue mass once dynamic again");
         world.run_free(0.05);
         assert!(world.object_pose(index).translation.z < pose_before.translation.z - 1e-3, "dynamic again, it falls");
+    }
+
+    #[test]
+    fn a_bad_world_parameter_is_named_with_its_value() {
+        let refused = |config: WorldConfig| config.validate().unwrap_err().to_string();
+        let message = refused(WorldConfig { active_margin_m: -0.001, ..WorldConfig::default() });
+        assert!(message.contains("`active_margin_m` must be finite and ≥ 0, got -0.001"), "{message}");
+        let message = refused(WorldConfig { max_corrective_speed_m_s: 0.0, ..WorldConfig::default() });
+        assert!(message.contains("`max_corrective_speed_m_s` must be finite and positive, got 0"), "{message}");
+        let message = refused(WorldConfig { linger_s: f64::NAN, ..WorldConfig::default() });
+        assert!(message.contains("`linger_s`"), "{message}");
+        assert!(refused(WorldConfig { drop_batch: 0, ..WorldConfig::default() }).contains("`drop_batch`"));
+        assert!(WorldConfig::default().validate().is_ok());
     }
 
     #[test]
