@@ -98,9 +98,9 @@ pub struct TactileClosing {
     /// Separation the fingers close to at most, metres. The two 15.5 mm hemispheres meet at
     /// 31 mm, and the simulated world has no gel–gel contact, so overlapping them much further
     /// is not a physical grasp there: at 22 mm (9 mm of overlap), on a pile of #4 screws
-    /// (seed 0, 30 attempts), a screw stayed inside the overlap through five attempts and was
-    /// "sorted" each time without leaving the bowl; 1 of the 30 attempts succeeded, against 0 of
-    /// 30 at 26 mm.
+    /// (seed 0, 30 attempts), a screw rode along with the fingertips through five attempts and
+    /// was "sorted" each time without leaving the bowl (at 26 mm this was seen once in 225
+    /// attempts); 1 of the 30 attempts succeeded, against 0 of 30 at 26 mm.
     pub min_separation_m: f64,
     pub step_m: f64,
     /// How much further the fingers close after the first sensed contact, metres. 0: stop
