@@ -173,11 +173,11 @@ pub fn plan_grasp(frame: &DepthFrame, bowl: &BowlRegion, config: &GraspConfig) -
 impl GraspConfig {
     pub fn validate(&self) -> Result<(), GraspError> {
         let positive = [("window_m", self.window_m), ("start_height_m", self.start_height_m), ("lift_m", self.lift_m)];
-        if let Some((name, v)) = positive.iter().find(|(_, v)| !(v.is_finite() && *v > 0.0)) {
+        if let Some((name, v)) = pinch_core::params::first_not_positive(&positive) {
             return Err(GraspError::Config(format!("`{name}` must be positive, got {v}")));
         }
         let non_negative = [("hold_s", self.hold_s), ("rim_margin_m", self.rim_margin_m)];
-        if let Some((name, v)) = non_negative.iter().find(|(_, v)| !(v.is_finite() && *v >= 0.0)) {
+        if let Some((name, v)) = pinch_core::params::first_negative(&non_negative) {
             return Err(GraspError::Config(format!("`{name}` must be ≥ 0, got {v}")));
         }
         if !self.grasp_depth_m.is_finite() {

@@ -20,6 +20,7 @@ pub mod device;
 pub mod fs;
 pub mod image;
 pub mod joint;
+pub mod params;
 
 pub use cloud::PointCloud;
 pub use device::{

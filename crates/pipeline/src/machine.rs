@@ -132,7 +132,7 @@ impl TactileClosing {
             ("min_separation_m", self.min_separation_m),
             ("step_m", self.step_m),
         ];
-        if let Some((name, v)) = lengths.iter().find(|(_, v)| !(v.is_finite() && *v > 0.0)) {
+        if let Some((name, v)) = pinch_core::params::first_not_positive(&lengths) {
             return Err(format!("`{name}` must be a positive length in metres, got {v}"));
         }
         if self.min_separation_m > self.start_separation_m {

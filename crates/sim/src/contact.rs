@@ -70,7 +70,7 @@ impl GelContactParams {
 
     pub fn validate(&self) -> Result<(), String> {
         let positive = [("youngs_modulus_pa", self.youngs_modulus_pa), ("core_stiffness_n_m", self.core_stiffness_n_m)];
-        if let Some((name, v)) = positive.iter().find(|(_, v)| !(v.is_finite() && *v > 0.0)) {
+        if let Some((name, v)) = pinch_core::params::first_not_positive(&positive) {
             return Err(format!("`{name}` must be positive, got {v}"));
         }
         if !(0.0..0.5).contains(&self.poisson_ratio) {

@@ -127,7 +127,7 @@ impl BowlConfig {
             ("depth_m", self.depth_m),
             ("wall_thickness_m", self.wall_thickness_m),
         ];
-        if let Some((name, v)) = positive.iter().find(|(_, v)| !(v.is_finite() && *v > 0.0)) {
+        if let Some((name, v)) = pinch_core::params::first_not_positive(&positive) {
             return Err(format!("bowl `{name}` must be positive, got {v} m"));
         }
         if self.bottom_diameter_m > self.rim_diameter_m {
@@ -314,12 +314,12 @@ impl WorldConfig {
             ("linger_s", self.linger_s),
             ("active_margin_m", self.active_margin_m),
         ];
-        if let Some((name, value)) = at_least_zero.iter().find(|(_, v)| !(*v >= 0.0 && v.is_finite())) {
+        if let Some((name, value)) = pinch_core::params::first_negative(&at_least_zero) {
             return Err(WorldError::Config(format!("`{name}` must be finite and ≥ 0, got {value}")));
         }
         let positive =
             [("settle_max_s", self.settle_max_s), ("max_corrective_speed_m_s", self.max_corrective_speed_m_s)];
-        if let Some((name, value)) = positive.iter().find(|(_, v)| !(*v > 0.0 && v.is_finite())) {
+        if let Some((name, value)) = pinch_core::params::first_not_positive(&positive) {
             return Err(WorldError::Config(format!("`{name}` must be finite and positive, got {value}")));
         }
         if self.drop_batch == 0 {
