@@ -11,12 +11,21 @@
 //! labels point for point: clusters are numbered in the order of their lowest-indexed core point,
 //! and a contested border point joins the lowest-numbered of its clusters.
 //!
-//! Speed comes from a uniform grid of cubic cells of side slightly under eps/√3 (Gunawan's grid
-//! DBSCAN, 2013, in 3-D): any two points of one cell are within eps, so a cell holding
-//! `min_samples` points makes all of them core points without a distance test, all core points of
-//! a cell are in one cluster, and clusters are merged cell by cell. Neighbour searches scan only
-//! the grid rows whose box lies within eps of the query point. Distances are compared squared in
-//! `f64`, `dx² + dy² + dz² ≤ eps²`, the same arithmetic as scikit-learn's k-d tree.
+//! Speed comes from a uniform grid (Gunawan's grid DBSCAN, 2013, in 3-D), in two sizes:
+//!
+//! - **Cells** of side slightly over eps, for the neighbour searches: every point within eps of a
+//!   point of a cell lies in the 3×3×3 cells around it, that is in nine rows of three cells, each a
+//!   contiguous range of the points sorted by cell. The nine ranges are found once per cell, by two
+//!   lookups each in the counting sort's own table, and serve every pass.
+//! - **Octants**, the eight half-size sub-cells of a cell, for the clusters: an octant's diagonal is
+//!   under eps, so an octant holding `min_samples` points makes all of them core points without a
+//!   distance test, and all core points of an octant are in one cluster. Clusters are merged with
+//!   a union-find over octants, first within each cell, then between each cell's components and
+//!   those of its neighbours; on a dense cloud a cell is one component, and two neighbouring cells
+//!   cost one comparison of roots.
+//!
+//! Distances are compared squared in `f64`, `dx² + dy² + dz² ≤ eps²`, the same arithmetic as
+//! scikit-learn's k-d tree, so that ties at exactly eps fall the same way.
 
 use nalgebra::Point3;
 use serde::{Deserialize, Serialize};
@@ -90,56 +99,69 @@ pub fn dbscan(points: &[Point3<f32>], params: &DbscanParams) -> Result<Clusterin
         return Ok(Clustering::default());
     }
     let grid = Grid::build(points, params.eps_m)?;
-    let sorted_core = grid.core_points(params.min_samples);
-    let mut sets = DisjointSets::new(grid.cells.len());
-    grid.merge_core_cells(&sorted_core, &mut sets);
-    Ok(grid.label(&sorted_core, &mut sets))
+    let near = Neighbourhoods::of(&grid);
+    let sorted_core = grid.core_points(&near, params.min_samples);
+    let mut sets = DisjointSets::new(grid.octant_count());
+    grid.merge_core_octants(&near, &sorted_core, &mut sets);
+    Ok(grid.label(&near, &sorted_core, &mut sets))
 }
 
-/// Margin that keeps a cell's diagonal strictly under eps despite rounding.
-const CELL_SHRINK: f64 = 1.0 - 1e-6;
-/// Above this many cells the coarse counts are skipped.
-const DENSE_CELL_LIMIT: u64 = 1 << 22;
-/// Above this many (y, z) rows the grid is indexed by binary search instead of a row table.
-const DENSE_ROW_LIMIT: u64 = 1 << 20;
+/// Margin that keeps a cell's side above eps, and an octant's diagonal under eps, despite rounding.
+const CELL_GROW: f64 = 1.0 + 1e-9;
+/// The grid is indexed by a table over all its cells while it has at most this many cells, or 16
+/// per point; beyond, by binary search over its non-empty cells.
+const DENSE_TABLE_LIMIT: u64 = 1 << 20;
 const MAX_CELLS_PER_AXIS: f64 = (1u64 << 40) as f64;
 
-/// A non-empty grid cell: its integer coordinates and its points' range in sorted order.
+/// The nine (dy, dz) row offsets around a cell, nearest first, so that neighbour counts reach
+/// `min_samples` early.
+const ROWS_NEAREST_FIRST: [(i64, i64); 9] =
+    [(0, 0), (-1, 0), (1, 0), (0, -1), (0, 1), (-1, -1), (-1, 1), (1, -1), (1, 1)];
+
+/// A non-empty grid cell: its integer coordinates and where its points and octants start.
 #[derive(Debug, Clone, Copy)]
 struct Cell {
     key: [i64; 3],
+    /// First sorted point.
     start: u32,
+    /// First octant ordinal.
+    first_octant: u32,
 }
 
 enum CellIndex {
-    /// `row_start[z · ny + y]` = the first cell ordinal of row (y, z); cells of a row sorted by x.
-    Dense { dims: [i64; 3], row_start: Vec<u32> },
+    /// `point_start[l]`: the first sorted point whose cell has linear index `(z · ny + y) · nx + x`
+    /// at least `l`, one entry per grid cell plus one, so that a run of cells along x is a range
+    /// of points found by two lookups. It is the counting sort's own bucket table.
+    Dense { dims: [i64; 3], point_start: Vec<u32> },
     /// Cells sorted by `(z, y, x)`; rows found by binary search.
     Sparse,
 }
 
-/// Points sorted by grid cell, cells sorted by `(z, y, x)`, so that a run of cells along x is a
-/// contiguous range of cells and of points.
+/// Points sorted by cell, then octant within the cell; cells sorted by `(z, y, x)`, so that a run
+/// of cells along x is a contiguous range of points.
 struct Grid {
-    eps: f64,
     eps2: f64,
-    side: f64,
     inv_side: f64,
     origin: [f64; 3],
-    /// Point coordinates in sorted order.
-    pts: Vec<[f64; 3]>,
+    /// Point coordinates in sorted order, one array per axis so that distance loops vectorise.
+    xs: Vec<f64>,
+    ys: Vec<f64>,
+    zs: Vec<f64>,
     /// Original index of each sorted point.
     order: Vec<u32>,
     /// Cell ordinal of each sorted point.
     cell_of: Vec<u32>,
-    /// Non-empty cells plus a sentinel whose `start` is the point count.
+    /// Non-empty cells plus a sentinel (its `start` is the point count, `first_octant` the
+    /// octant count).
     cells: Vec<Cell>,
+    /// First sorted point of each non-empty octant, plus the point count.
+    octant_start: Vec<u32>,
     index: CellIndex,
 }
 
 impl Grid {
     fn build(points: &[Point3<f32>], eps: f64) -> Result<Self, DbscanError> {
-        let side = eps / 3f64.sqrt() * CELL_SHRINK;
+        let side = eps * CELL_GROW;
         let mut lo = [f64::INFINITY; 3];
         let mut hi = [f64::NEG_INFINITY; 3];
         for p in points {
@@ -153,128 +175,145 @@ impl Grid {
             return Err(DbscanError::GridTooFine { eps_m: eps, extent_m: extent });
         }
         let dims: [i64; 3] = std::array::from_fn(|a| ((hi[a] - lo[a]) / side) as i64 + 1);
-        let key_of = |p: &Point3<f32>| -> [i64; 3] {
-            std::array::from_fn(|a| floor_to_i64((f64::from(p[a]) - lo[a]) * (1.0 / side)).clamp(0, dims[a] - 1))
+        // Half-cell coordinates: the cell is `h >> 1`, the octant bit `h & 1` (doubling is exact,
+        // so both agree with the cell's own floor).
+        let half_keys: Vec<[i64; 3]> = points
+            .iter()
+            .map(|p| {
+                std::array::from_fn(|a| {
+                    floor_to_i64((f64::from(p[a]) - lo[a]) * (2.0 / side)).clamp(0, 2 * dims[a] - 1)
+                })
+            })
+            .collect();
+        let octant = |h: [i64; 3]| ((h[0] & 1) | (h[1] & 1) << 1 | (h[2] & 1) << 2) as usize;
+        let table_cells = dims
+            .iter()
+            .try_fold(1u64, |acc, &d| acc.checked_mul(d as u64))
+            .filter(|&t| t <= DENSE_TABLE_LIMIT.max(16 * points.len() as u64));
+        let (order, index) = match table_cells {
+            Some(cells) => {
+                let linear = |h: [i64; 3]| (((h[2] >> 1) * dims[1] + (h[1] >> 1)) * dims[0] + (h[0] >> 1)) as usize;
+                let (by_octant, _) = counting_sort(0..points.len() as u32, 8, |i| octant(half_keys[i as usize]));
+                let (order, point_start) =
+                    counting_sort(by_octant.into_iter(), cells as usize, |i| linear(half_keys[i as usize]));
+                (order, CellIndex::Dense { dims, point_start })
+            }
+            None => {
+                let mut order: Vec<u32> = (0..points.len() as u32).collect();
+                order.sort_unstable_by_key(|&i| {
+                    let h = half_keys[i as usize];
+                    (zyx(h.map(|c| c >> 1)), octant(h), i)
+                });
+                (order, CellIndex::Sparse)
+            }
         };
-        let rows = (dims[1] as u64).checked_mul(dims[2] as u64);
-        let dense = rows.is_some_and(|t| t <= DENSE_ROW_LIMIT.max(8 * points.len() as u64));
-        let keys: Vec<[i64; 3]> = points.iter().map(key_of).collect();
-        let order = if dense {
-            sort_by_row_then_x(&keys, dims)
-        } else {
-            let mut order: Vec<u32> = (0..points.len() as u32).collect();
-            order.sort_unstable_by_key(|&i| (zyx(keys[i as usize]), i));
-            order
-        };
+        let coordinate = |axis: usize| order.iter().map(|&i| f64::from(points[i as usize][axis])).collect();
         let mut grid = Grid {
-            eps,
             eps2: eps * eps,
-            side,
             inv_side: 1.0 / side,
             origin: lo,
-            pts: order.iter().map(|&i| points[i as usize].coords.map(f64::from).into()).collect(),
+            xs: coordinate(0),
+            ys: coordinate(1),
+            zs: coordinate(2),
             cell_of: Vec::with_capacity(points.len()),
             cells: Vec::new(),
+            octant_start: Vec::new(),
             order,
-            index: CellIndex::Sparse,
+            index,
         };
-        grid.collect_cells(&keys);
-        if dense {
-            grid.index = CellIndex::Dense { dims, row_start: grid.row_table(dims) };
-        }
+        grid.collect_cells(&half_keys);
         Ok(grid)
     }
 
-    fn collect_cells(&mut self, keys: &[[i64; 3]]) {
+    fn collect_cells(&mut self, half_keys: &[[i64; 3]]) {
+        let mut last_half = [i64::MIN; 3];
         for (s, &i) in self.order.iter().enumerate() {
-            let key = keys[i as usize];
+            let half = half_keys[i as usize];
+            let key = half.map(|h| h >> 1);
             if self.cells.last().is_none_or(|c| c.key != key) {
-                self.cells.push(Cell { key, start: s as u32 });
+                self.cells.push(Cell { key, start: s as u32, first_octant: self.octant_start.len() as u32 });
+            }
+            if half != last_half {
+                self.octant_start.push(s as u32);
+                last_half = half;
             }
             self.cell_of.push(self.cells.len() as u32 - 1);
         }
-        self.cells.push(Cell { key: [i64::MAX; 3], start: self.pts.len() as u32 });
+        let (points, octants) = (self.order.len() as u32, self.octant_start.len() as u32);
+        self.cells.push(Cell { key: [i64::MAX; 3], start: points, first_octant: octants });
+        self.octant_start.push(points);
     }
 
-    /// `row_start[z · ny + y]`: the first cell ordinal of row (y, z); one extra entry at the end.
-    fn row_table(&self, dims: [i64; 3]) -> Vec<u32> {
-        let rows = (dims[1] * dims[2]) as usize;
-        let mut row_start = vec![0u32; rows + 1];
-        for cell in &self.cells[..self.cells.len() - 1] {
-            row_start[(cell.key[2] * dims[1] + cell.key[1]) as usize + 1] += 1;
-        }
-        for i in 0..rows {
-            row_start[i + 1] += row_start[i];
-        }
-        row_start
+    fn len(&self) -> usize {
+        self.order.len()
     }
 
-    /// The cell ordinals of row (y, z) from x0 to x1 inclusive (clamped to the grid).
+    fn cell_count(&self) -> usize {
+        self.cells.len() - 1
+    }
+
+    fn octant_count(&self) -> usize {
+        self.octant_start.len() - 1
+    }
+
+    fn point(&self, s: usize) -> [f64; 3] {
+        [self.xs[s], self.ys[s], self.zs[s]]
+    }
+
+    fn points_of_cell(&self, c: usize) -> Range<usize> {
+        self.cells[c].start as usize..self.cells[c + 1].start as usize
+    }
+
+    fn octants_of_cell(&self, c: usize) -> Range<usize> {
+        self.cells[c].first_octant as usize..self.cells[c + 1].first_octant as usize
+    }
+
+    fn points_of_octant(&self, o: usize) -> Range<usize> {
+        self.octant_start[o] as usize..self.octant_start[o + 1] as usize
+    }
+
+    /// The sorted points of the cells x0..=x1 of row (y, z), clamped to the grid.
     fn row(&self, x0: i64, x1: i64, y: i64, z: i64) -> Range<usize> {
         match &self.index {
-            CellIndex::Dense { dims, row_start } => {
+            CellIndex::Dense { dims, point_start } => {
+                let (x0, x1) = (x0.max(0), x1.min(dims[0] - 1));
                 if y < 0 || z < 0 || y >= dims[1] || z >= dims[2] || x0 > x1 {
                     return 0..0;
                 }
-                let r = (z * dims[1] + y) as usize;
-                let (start, end) = (row_start[r] as usize, row_start[r + 1] as usize);
-                let cells = &self.cells[start..end];
-                let lo = if cells.first().is_some_and(|c| c.key[0] >= x0) {
-                    0
-                } else {
-                    cells.partition_point(|c| c.key[0] < x0)
-                };
-                let hi = if cells.last().is_some_and(|c| c.key[0] <= x1) {
-                    cells.len()
-                } else {
-                    cells.partition_point(|c| c.key[0] <= x1)
-                };
-                start + lo..start + hi.max(lo)
+                let first = ((z * dims[1] + y) * dims[0]) as usize;
+                point_start[first + x0 as usize] as usize..point_start[first + x1 as usize + 1] as usize
             }
             CellIndex::Sparse => {
-                let cells = &self.cells[..self.cells.len() - 1];
+                let cells = &self.cells[..self.cell_count()];
                 let lo = cells.partition_point(|c| zyx(c.key) < (z, y, x0));
-                let hi = cells.partition_point(|c| zyx(c.key) <= (z, y, x1));
-                lo..hi.max(lo)
+                let hi = cells.partition_point(|c| zyx(c.key) <= (z, y, x1)).max(lo);
+                self.cells[lo].start as usize..self.cells[hi].start as usize
             }
         }
     }
 
-    fn points_of(&self, cells: Range<usize>) -> Range<usize> {
-        self.cells[cells.start].start as usize..self.cells[cells.end].start as usize
+    /// The cells whose points are `points` (a range of whole cells).
+    fn cells_of(&self, points: &Range<usize>) -> Range<usize> {
+        if points.is_empty() {
+            return 0..0;
+        }
+        self.cell_of[points.start] as usize..self.cell_of[points.end - 1] as usize + 1
     }
 
-    fn cell_coord(&self, value: f64, axis: usize) -> i64 {
-        floor_to_i64((value - self.origin[axis]) * self.inv_side)
-    }
-
-    /// Calls `visit` with the range of sorted points of every grid row that may hold a point
-    /// within eps of `p` (rows nearest `p` first, so that counts reach `min_samples` early), each
-    /// cut to the x-cells within eps of `p`. `visit` returns whether to go on.
-    fn for_each_row_near(&self, p: &[f64; 3], mut visit: impl FnMut(Range<usize>) -> bool) {
-        let reach = self.eps * (1.0 + 1e-9);
-        let limit = self.eps2 * (1.0 + 1e-9);
-        let (x0, x1) = (self.cell_coord(p[0] - reach, 0), self.cell_coord(p[0] + reach, 0));
-        let (cy, cz) = (self.cell_coord(p[1], 1), self.cell_coord(p[2], 2));
-        let gy: [f64; 5] = std::array::from_fn(|k| self.gap_to_cell(p[1], cy + k as i64 - 2, 1));
-        let gz: [f64; 5] = std::array::from_fn(|k| self.gap_to_cell(p[2], cz + k as i64 - 2, 2));
-        for &(oy, oz) in &ROWS_NEAREST_FIRST {
-            let (dy, dz) = (gy[(oy + 2) as usize], gz[(oz + 2) as usize]);
-            if dy * dy + dz * dz > limit {
-                continue;
-            }
-            let cells = self.row(x0, x1, cy + oy, cz + oz);
-            if !cells.is_empty() && !visit(self.points_of(cells)) {
-                return;
+    /// The non-empty point ranges of the nine rows, three cells long, around cell `key`, nearest
+    /// first: every point within eps of a point of the cell lies in them.
+    fn rows_near(&self, [x, y, z]: [i64; 3], out: &mut Vec<Range<usize>>) {
+        for &(dy, dz) in &ROWS_NEAREST_FIRST {
+            let points = self.row(x - 1, x + 1, y + dy, z + dz);
+            if !points.is_empty() {
+                out.push(points);
             }
         }
     }
 
-    /// Distance along `axis` from `value` to the slab of cell coordinate `c` (0 inside it).
-    fn gap_to_cell(&self, value: f64, c: i64, axis: usize) -> f64 {
-        let lo = self.origin[axis] + c as f64 * self.side;
-        let hi = lo + self.side;
-        (lo - value).max(value - hi).max(0.0)
+    /// The cell coordinates of a point.
+    fn key_of(&self, p: &[f64; 3]) -> [i64; 3] {
+        std::array::from_fn(|a| floor_to_i64((p[a] - self.origin[a]) * self.inv_side))
     }
 
     fn within_eps(&self, a: &[f64; 3], b: &[f64; 3]) -> bool {
@@ -282,88 +321,130 @@ impl Grid {
         dx * dx + dy * dy + dz * dz <= self.eps2
     }
 
-    /// Core flags in sorted order.
-    fn core_points(&self, min_samples: usize) -> Vec<bool> {
-        let mut core = vec![false; self.pts.len()];
-        let coarse = CoarseCounts::build(&self.pts, self.origin, self.eps);
-        for c in 0..self.cells.len() - 1 {
-            let members = self.points_of(c..c + 1);
-            if members.len() >= min_samples {
-                core[members].fill(true);
+    /// How many points of `points` lie within eps of `p`.
+    fn count_within(&self, p: &[f64; 3], points: Range<usize>) -> usize {
+        let (xs, ys, zs) = (&self.xs[points.clone()], &self.ys[points.clone()], &self.zs[points]);
+        xs.iter()
+            .zip(ys)
+            .zip(zs)
+            .map(|((x, y), z)| {
+                let (dx, dy, dz) = (x - p[0], y - p[1], z - p[2]);
+                usize::from(dx * dx + dy * dy + dz * dz <= self.eps2)
+            })
+            .sum()
+    }
+
+    /// Core flags in sorted order. An octant holding `min_samples` points is all core points (its
+    /// diagonal is under eps); when the rows around a cell hold fewer, none of its points is one.
+    fn core_points(&self, near: &Neighbourhoods, min_samples: usize) -> Vec<bool> {
+        let mut core = vec![false; self.len()];
+        for c in 0..self.cell_count() {
+            for o in self.octants_of_cell(c) {
+                let members = self.points_of_octant(o);
+                if members.len() >= min_samples {
+                    core[members].fill(true);
+                }
+            }
+            let rows = near.of_cell(c);
+            if rows.iter().map(ExactSizeIterator::len).sum::<usize>() < min_samples {
                 continue;
             }
-            for s in members {
-                let surely_sparse = coarse.as_ref().is_some_and(|g| g.upper_bound(&self.pts[s]) < min_samples);
-                core[s] = !surely_sparse && self.has_min_neighbours(s, min_samples);
+            for s in self.points_of_cell(c) {
+                core[s] = core[s] || self.has_min_neighbours(&self.point(s), rows, min_samples);
             }
         }
         core
     }
 
-    fn has_min_neighbours(&self, s: usize, min_samples: usize) -> bool {
-        let p = self.pts[s];
-        let mut count = 0usize;
-        self.for_each_row_near(&p, |range| {
-            for q in &self.pts[range] {
-                count += usize::from(self.within_eps(&p, q));
-                if count >= min_samples {
-                    return false;
-                }
+    fn has_min_neighbours(&self, p: &[f64; 3], rows: &[Range<usize>], min_samples: usize) -> bool {
+        let mut count = 0;
+        for points in rows {
+            count += self.count_within(p, points.clone());
+            if count >= min_samples {
+                return true;
             }
-            true
-        });
-        count >= min_samples
+        }
+        false
     }
 
-    /// Unites every two cells that hold core points within eps of each other.
-    fn merge_core_cells(&self, core: &[bool], sets: &mut DisjointSets) {
-        let cell_count = self.cells.len() - 1;
-        let has_core: Vec<bool> = (0..cell_count).map(|c| core[self.points_of(c..c + 1)].iter().any(|&k| k)).collect();
-        for a in (0..cell_count).filter(|&a| has_core[a]) {
-            let [x, y, z] = self.cells[a].key;
-            for dz in -2..=2 {
-                for dy in -2..=2 {
-                    for b in self.row(x - 2, x + 2, y + dy, z + dz) {
-                        if b > a && has_core[b] && !sets.same(a, b) && self.cells_touch(a, b, core) {
-                            sets.union(a, b);
+    /// Whether a core point of octant group `a` lies within eps of a core point of group `b`.
+    fn groups_touch(&self, a: &[u32], b: &[u32], core: &[bool]) -> bool {
+        self.core_points_of(a, core).any(|s| {
+            let p = self.point(s);
+            self.core_points_of(b, core).any(|t| self.within_eps(&p, &self.point(t)))
+        })
+    }
+
+    fn core_points_of<'a>(&'a self, octants: &'a [u32], core: &'a [bool]) -> impl Iterator<Item = usize> + 'a {
+        octants.iter().flat_map(|&o| self.points_of_octant(o as usize)).filter(|&s| core[s])
+    }
+
+    /// Unites every two octants that hold core points within eps of each other, in two steps: the
+    /// octants of each cell into its components, then the components of neighbouring cells. On
+    /// a dense cloud a cell is one component, so neighbouring cells cost one comparison of roots.
+    fn merge_core_octants(&self, near: &Neighbourhoods, core: &[bool], sets: &mut DisjointSets) -> Components {
+        let has_core: Vec<bool> =
+            (0..self.octant_count()).map(|o| core[self.points_of_octant(o)].contains(&true)).collect();
+        let mut components = Components::default();
+        let mut octants = Vec::new();
+        for c in 0..self.cell_count() {
+            octants.clear();
+            octants.extend(self.octants_of_cell(c).filter(|&o| has_core[o]).map(|o| o as u32));
+            for (i, &a) in octants.iter().enumerate() {
+                for &b in &octants[i + 1..] {
+                    if !sets.same(a as usize, b as usize) && self.groups_touch(&[a], &[b], core) {
+                        sets.union(a as usize, b as usize);
+                    }
+                }
+            }
+            components.push_cell(&octants, sets);
+        }
+        for c in 0..self.cell_count() {
+            for points in near.of_cell(c) {
+                for d in self.cells_of(points).filter(|&d| d > c) {
+                    for a in components.of_cell(c) {
+                        for b in components.of_cell(d) {
+                            if !sets.same(a[0] as usize, b[0] as usize) && self.groups_touch(a, b, core) {
+                                sets.union(a[0] as usize, b[0] as usize);
+                            }
                         }
                     }
                 }
             }
         }
-    }
-
-    fn cells_touch(&self, a: usize, b: usize, core: &[bool]) -> bool {
-        let core_of = |c: usize| self.points_of(c..c + 1).filter(|&s| core[s]);
-        core_of(a).any(|s| core_of(b).any(|t| self.within_eps(&self.pts[s], &self.pts[t])))
+        components
     }
 
     /// Numbers the clusters by their lowest original core index and labels every point.
-    fn label(&self, core: &[bool], sets: &mut DisjointSets) -> Clustering {
-        let n = self.pts.len();
-        let cell_count = self.cells.len() - 1;
-        let mut lowest_core = vec![u32::MAX; cell_count];
+    fn label(&self, near: &Neighbourhoods, core: &[bool], sets: &mut DisjointSets) -> Clustering {
+        let n = self.len();
+        let mut octant_of = vec![0u32; n];
+        for o in 0..self.octant_count() {
+            octant_of[self.points_of_octant(o)].fill(o as u32);
+        }
+        let mut lowest_core = vec![u32::MAX; self.octant_count()];
         for s in (0..n).filter(|&s| core[s]) {
-            let root = sets.find(self.cell_of[s] as usize);
+            let root = sets.find(octant_of[s] as usize);
             lowest_core[root] = lowest_core[root].min(self.order[s]);
         }
-        let mut roots: Vec<usize> = (0..cell_count).filter(|&c| lowest_core[c] != u32::MAX).collect();
+        let mut roots: Vec<usize> = (0..self.octant_count()).filter(|&o| lowest_core[o] != u32::MAX).collect();
         roots.sort_unstable_by_key(|&r| lowest_core[r]);
-        let mut cluster_of_root = vec![u32::MAX; cell_count];
+        let mut cluster_of_root = vec![u32::MAX; self.octant_count()];
         for (k, &r) in roots.iter().enumerate() {
             cluster_of_root[r] = k as u32;
         }
-        let cluster_of_core = |sets: &mut DisjointSets, s: usize| cluster_of_root[sets.find(self.cell_of[s] as usize)];
-        let near_core = self.cells_near_core(core);
+        let mut cluster_of_core = |s: usize| cluster_of_root[sets.find(octant_of[s] as usize)];
+        let near_core = self.cells_near_core(near, core);
         let mut labels = vec![None; n];
         let mut is_core = vec![false; n];
         for s in 0..n {
             let original = self.order[s] as usize;
+            let cell = self.cell_of[s] as usize;
             is_core[original] = core[s];
             labels[original] = if core[s] {
-                Some(cluster_of_core(sets, s))
-            } else if near_core[self.cell_of[s] as usize] {
-                self.border_cluster(s, core, |t| cluster_of_core(sets, t))
+                Some(cluster_of_core(s))
+            } else if near_core[cell] {
+                self.border_cluster(s, near.of_cell(cell), core, &mut cluster_of_core)
             } else {
                 None
             };
@@ -371,37 +452,105 @@ impl Grid {
         Clustering { labels, is_core, cluster_count: roots.len() }
     }
 
-    /// Per cell: whether a cell holding core points lies within two cells of it (only points of
-    /// such cells can be border points).
-    fn cells_near_core(&self, core: &[bool]) -> Vec<bool> {
-        let cell_count = self.cells.len() - 1;
-        let mut near = vec![false; cell_count];
-        for a in 0..cell_count {
-            if !core[self.points_of(a..a + 1)].iter().any(|&k| k) {
-                continue;
-            }
-            let [x, y, z] = self.cells[a].key;
-            for &(dy, dz) in &ROWS_NEAREST_FIRST {
-                near[self.row(x - 2, x + 2, y + dy, z + dz)].fill(true);
-            }
-        }
-        near
+    /// Per cell: whether a cell of its neighbourhood holds a core point (only then can its points
+    /// be border points).
+    fn cells_near_core(&self, near: &Neighbourhoods, core: &[bool]) -> Vec<bool> {
+        let has_core: Vec<bool> =
+            (0..self.cell_count()).map(|c| core[self.points_of_cell(c)].contains(&true)).collect();
+        (0..self.cell_count())
+            .map(|c| near.of_cell(c).iter().any(|points| has_core[self.cells_of(points)].contains(&true)))
+            .collect()
     }
 
-    /// The lowest-numbered cluster with a core point within eps of non-core point `s`.
-    fn border_cluster(&self, s: usize, core: &[bool], mut cluster_of: impl FnMut(usize) -> u32) -> Option<u32> {
-        let p = self.pts[s];
+    /// The lowest-numbered cluster with a core point within eps of non-core point `s`, searched
+    /// in `rows`, the neighbourhood of its cell.
+    fn border_cluster(
+        &self,
+        s: usize,
+        rows: &[Range<usize>],
+        core: &[bool],
+        mut cluster_of: impl FnMut(usize) -> u32,
+    ) -> Option<u32> {
+        let p = self.point(s);
         let mut best: Option<u32> = None;
-        self.for_each_row_near(&p, |range| {
-            for t in range {
-                if core[t] && self.within_eps(&p, &self.pts[t]) {
-                    let k = cluster_of(t);
-                    best = Some(best.map_or(k, |b| b.min(k)));
+        for t in rows.iter().flat_map(Clone::clone) {
+            if core[t] && self.within_eps(&p, &self.point(t)) {
+                let k = cluster_of(t);
+                best = Some(best.map_or(k, |b| b.min(k)));
+                if k == 0 {
+                    break;
                 }
             }
-            best != Some(0)
-        });
+        }
         best
+    }
+}
+
+/// Per cell, the non-empty point ranges of the nine rows around it ([`Grid::rows_near`]), found
+/// once and shared by the passes over the cells.
+struct Neighbourhoods {
+    /// `rows[first[c]..first[c + 1]]` belong to cell c.
+    first: Vec<u32>,
+    rows: Vec<Range<usize>>,
+}
+
+impl Neighbourhoods {
+    fn of(grid: &Grid) -> Self {
+        let mut first = Vec::with_capacity(grid.cell_count() + 1);
+        let mut rows = Vec::with_capacity(8 * grid.cell_count());
+        for cell in &grid.cells[..grid.cell_count()] {
+            first.push(rows.len() as u32);
+            grid.rows_near(cell.key, &mut rows);
+        }
+        first.push(rows.len() as u32);
+        Self { first, rows }
+    }
+
+    fn of_cell(&self, c: usize) -> &[Range<usize>] {
+        &self.rows[self.first[c] as usize..self.first[c + 1] as usize]
+    }
+}
+
+/// Per cell, its octants holding core points grouped by component (connected within the cell);
+/// the first octant of a group stands for it in the union-find.
+#[derive(Default)]
+struct Components {
+    /// `groups[first_group[c]..first_group[c + 1]]` belong to cell c.
+    first_group: Vec<u32>,
+    /// `octants[group_start[g]..group_start[g + 1]]` form group g.
+    group_start: Vec<u32>,
+    octants: Vec<u32>,
+    /// Scratch: (root, octant) of the cell being added.
+    by_root: Vec<(usize, u32)>,
+}
+
+impl Components {
+    fn push_cell(&mut self, core_octants: &[u32], sets: &mut DisjointSets) {
+        if self.group_start.is_empty() {
+            self.group_start.push(0);
+        }
+        self.first_group.push(self.group_start.len() as u32 - 1);
+        let mut by_root = std::mem::take(&mut self.by_root);
+        by_root.clear();
+        by_root.extend(core_octants.iter().map(|&o| (sets.find(o as usize), o)));
+        by_root.sort_unstable();
+        for (i, &(root, octant)) in by_root.iter().enumerate() {
+            if i > 0 && by_root[i - 1].0 != root {
+                self.group_start.push(self.octants.len() as u32);
+            }
+            self.octants.push(octant);
+        }
+        if !by_root.is_empty() {
+            self.group_start.push(self.octants.len() as u32);
+        }
+        self.by_root = by_root;
+    }
+
+    /// The octant groups of cell c.
+    fn of_cell(&self, c: usize) -> impl Iterator<Item = &[u32]> {
+        let end = self.first_group.get(c + 1).map_or(self.group_start.len() - 1, |&g| g as usize);
+        (self.first_group[c] as usize..end)
+            .map(|g| &self.octants[self.group_start[g] as usize..self.group_start[g + 1] as usize])
     }
 }
 
@@ -427,111 +576,20 @@ impl AnchorLabels {
     /// The lowest label of an anchor within eps of `p`, or 0.
     pub(crate) fn label_near(&self, p: &Point3<f32>) -> u8 {
         let q = [f64::from(p.x), f64::from(p.y), f64::from(p.z)];
+        let mut rows = Vec::with_capacity(ROWS_NEAREST_FIRST.len());
+        self.grid.rows_near(self.grid.key_of(&q), &mut rows);
         let mut best = u8::MAX;
-        self.grid.for_each_row_near(&q, |range| {
-            for t in range {
-                if self.labels[t] < best && self.grid.within_eps(&q, &self.grid.pts[t]) {
-                    best = self.labels[t];
+        for t in rows.into_iter().flatten() {
+            if self.labels[t] < best && self.grid.within_eps(&q, &self.grid.point(t)) {
+                best = self.labels[t];
+                if best == 1 {
+                    break;
                 }
             }
-            best != 1
-        });
+        }
         if best == u8::MAX { 0 } else { best }
     }
 }
-
-/// Point counts on a grid of cells of side ≥ eps/2, as prefix sums along x: the 5×5×5 cells around
-/// a point's cell contain its whole eps-ball, so 25 row sums bound its neighbour count from above.
-/// On a tactile cloud this rejects nine in ten of the sparse, undeformed points without a
-/// distance test.
-struct CoarseCounts {
-    inv_side: f64,
-    origin: [f64; 3],
-    dims: [i64; 3],
-    /// `prefix[x · rows + row]`: points of row `row = z · ny + y` in cells left of `x`, laid out
-    /// x-major so that the prefix sums run over contiguous rows (and vectorise).
-    prefix: Vec<u32>,
-}
-
-impl CoarseCounts {
-    fn build(pts: &[[f64; 3]], origin: [f64; 3], eps: f64) -> Option<Self> {
-        let inv_side = 1.0 / (0.5 * eps * (1.0 + 1e-6));
-        let mut hi = [0i64; 3];
-        for p in pts {
-            for a in 0..3 {
-                hi[a] = hi[a].max(floor_to_i64((p[a] - origin[a]) * inv_side));
-            }
-        }
-        let dims = hi.map(|h| h + 1);
-        let total = dims.iter().try_fold(1u64, |acc, &d| acc.checked_mul(d as u64))?;
-        if total > DENSE_CELL_LIMIT.max(8 * pts.len() as u64) {
-            return None;
-        }
-        let rows = (dims[1] * dims[2]) as usize;
-        let mut grid = Self { inv_side, origin, dims, prefix: vec![0; (dims[0] as usize + 1) * rows] };
-        for p in pts {
-            let [x, y, z] = grid.coords(p);
-            grid.prefix[(x as usize + 1) * rows + (z * dims[1] + y) as usize] += 1;
-        }
-        for x in 1..=dims[0] as usize {
-            let (before, after) = grid.prefix.split_at_mut(x * rows);
-            let previous = &before[(x - 1) * rows..];
-            for (current, &left) in after[..rows].iter_mut().zip(previous) {
-                *current += left;
-            }
-        }
-        Some(grid)
-    }
-
-    fn coords(&self, p: &[f64; 3]) -> [i64; 3] {
-        std::array::from_fn(|a| floor_to_i64((p[a] - self.origin[a]) * self.inv_side).clamp(0, self.dims[a] - 1))
-    }
-
-    /// At least the number of points within eps of `p` (itself included).
-    fn upper_bound(&self, p: &[f64; 3]) -> usize {
-        let [x, y, z] = self.coords(p);
-        let rows = (self.dims[1] * self.dims[2]) as usize;
-        let left = (x - 2).max(0) as usize * rows;
-        let right = ((x + 2).min(self.dims[0] - 1) as usize + 1) * rows;
-        let mut count = 0;
-        for zz in (z - 2).max(0)..=(z + 2).min(self.dims[2] - 1) {
-            for yy in (y - 2).max(0)..=(y + 2).min(self.dims[1] - 1) {
-                let row = (zz * self.dims[1] + yy) as usize;
-                count += (self.prefix[right + row] - self.prefix[left + row]) as usize;
-            }
-        }
-        count
-    }
-}
-
-/// The 25 (dy, dz) row offsets that can hold a neighbour (|d| ≤ 2 cells), nearest first.
-const ROWS_NEAREST_FIRST: [(i64, i64); 25] = [
-    (0, 0),
-    (-1, 0),
-    (1, 0),
-    (0, -1),
-    (0, 1),
-    (-1, -1),
-    (-1, 1),
-    (1, -1),
-    (1, 1),
-    (-2, 0),
-    (2, 0),
-    (0, -2),
-    (0, 2),
-    (-2, -1),
-    (-2, 1),
-    (2, -1),
-    (2, 1),
-    (-1, -2),
-    (1, -2),
-    (-1, 2),
-    (1, 2),
-    (-2, -2),
-    (-2, 2),
-    (2, -2),
-    (2, 2),
-];
 
 /// `floor` without a libm call (the default x86-64 target has no rounding instruction).
 fn floor_to_i64(x: f64) -> i64 {
@@ -543,37 +601,31 @@ fn zyx(key: [i64; 3]) -> (i64, i64, i64) {
     (key[2], key[1], key[0])
 }
 
-/// Point indices sorted by (z, y, x) cell, stably: a counting sort by x, then one by row (y, z).
-fn sort_by_row_then_x(keys: &[[i64; 3]], dims: [i64; 3]) -> Vec<u32> {
-    let by_x = counting_sort(0..keys.len() as u32, keys.len(), dims[0] as usize, |i| keys[i as usize][0] as usize);
-    let rows = (dims[1] * dims[2]) as usize;
-    counting_sort(by_x.into_iter(), keys.len(), rows, |i| {
-        let k = keys[i as usize];
-        (k[2] * dims[1] + k[1]) as usize
-    })
-}
-
-/// Stable counting sort of `items` into `buckets` buckets by `bucket_of`.
+/// Stable counting sort of `items` into `buckets` buckets by `bucket_of`. Also returns `start`,
+/// where `start[b]` is the sorted position of bucket b's first item (`start[buckets]` = the item
+/// count).
 fn counting_sort(
     items: impl Iterator<Item = u32> + Clone,
-    len: usize,
     buckets: usize,
     bucket_of: impl Fn(u32) -> usize,
-) -> Vec<u32> {
-    let mut starts = vec![0u32; buckets + 1];
+) -> (Vec<u32>, Vec<u32>) {
+    let mut start = vec![0u32; buckets + 1];
     for i in items.clone() {
-        starts[bucket_of(i) + 1] += 1;
+        start[bucket_of(i) + 1] += 1;
     }
     for b in 0..buckets {
-        starts[b + 1] += starts[b];
+        start[b + 1] += start[b];
     }
-    let mut out = vec![0u32; len];
+    let mut sorted = vec![0u32; start[buckets] as usize];
     for i in items {
-        let slot = &mut starts[bucket_of(i)];
-        out[*slot as usize] = i;
+        let slot = &mut start[bucket_of(i)];
+        sorted[*slot as usize] = i;
         *slot += 1;
     }
-    out
+    // Placing advanced every bucket's start to the next one's.
+    start.rotate_right(1);
+    start[0] = 0;
+    (sorted, start)
 }
 
 /// Union-find with path halving and union by size.
@@ -738,6 +790,43 @@ mod tests {
         let p = params(0.0008, 4);
         let grid = Grid::build(&points, p.eps_m).unwrap();
         assert!(matches!(grid.index, CellIndex::Sparse));
+        assert_eq!(dbscan(&points, &p).unwrap(), dbscan_brute_force(&points, &p));
+    }
+
+    /// Points on a sphere of the gel's radius, uniform over a cap of half-angle `cap_rad`, those
+    /// within `dent_rad` of the apex pushed in by `dent_m`: the shape of a tactile press.
+    fn pressed_cap(seed: u64, n: usize, cap_rad: f64, dent_rad: f64, dent_m: f64) -> Vec<Point3<f32>> {
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        (0..n)
+            .map(|_| {
+                let theta = (1.0 - rng.random_range(0.0..1.0) * (1.0 - cap_rad.cos())).acos();
+                let phi = rng.random_range(0.0..std::f64::consts::TAU);
+                let r = 0.0155 - if theta < dent_rad { dent_m } else { 0.0 };
+                let d = [theta.sin() * phi.cos(), theta.sin() * phi.sin(), theta.cos()];
+                Point3::new((r * d[0]) as f32, (r * d[1]) as f32, (r * d[2]) as f32)
+            })
+            .collect()
+    }
+
+    #[test]
+    fn a_pressed_gel_cap_equals_the_textbook_algorithm() {
+        // A wide sparse cap around a dense dent: the perception's cloud in miniature, with
+        // border points at the dent's rim.
+        let points = pressed_cap(3, 3000, 0.9, 0.3, 0.003);
+        let p = params(0.001, 30);
+        let c = dbscan(&points, &p).unwrap();
+        assert_eq!(c, dbscan_brute_force(&points, &p));
+        assert!(c.cluster_count >= 1);
+    }
+
+    #[test]
+    fn octants_full_of_points_are_core_without_a_test_and_agree() {
+        // 4000 points on a 5 mm patch: octants hold more than min_samples points.
+        let points = pressed_cap(5, 4000, 0.17, 0.0, 0.0);
+        let p = params(0.001, 30);
+        let grid = Grid::build(&points, p.eps_m).unwrap();
+        let fullest = (0..grid.octant_count()).map(|o| grid.points_of_octant(o).len()).max().unwrap();
+        assert!(fullest >= p.min_samples, "the fullest octant holds {fullest} points");
         assert_eq!(dbscan(&points, &p).unwrap(), dbscan_brute_force(&points, &p));
     }
 
