@@ -33,6 +33,7 @@ use rand_distr::{Binomial, Distribution, Hypergeometric};
 use serde::{Deserialize, Serialize};
 use std::path::Path;
 use thiserror::Error;
+use wide::f32x4;
 
 /// Every parameter of the perception step; the defaults are the paper's (§III-B).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -600,8 +601,7 @@ fn merge_sorted(a: &[u32], b: &[u32]) -> Vec<u32> {
 }
 
 /// Bit masks of the deformed (δ > threshold), undeformed (δ ≤ threshold) and impossible
-/// (δ < −1 m: an infinite r) points among up to 64. Written as byte arrays packed eight at a time
-/// so that the compiler vectorises it.
+/// (δ < −1 m: an infinite r) points among up to 64; a NaN in r or r₀ is in none of them.
 fn classify_word(r: &[f32], r0: &[f32], threshold: f32) -> [u64; 3] {
     if let (Ok(r), Ok(r0)) = (<&[f32; 64]>::try_from(r), <&[f32; 64]>::try_from(r0)) {
         return classify_full_word(r, |j| r0[j], threshold);
@@ -622,28 +622,20 @@ fn classify_word_uniform(r: &[f32], r0: f32, threshold: f32) -> [u64; 3] {
     classify_full_word(&padded, |_| r0, threshold)
 }
 
+/// Four lanes at a time: δ = r₀ − r in f32 and three ordered comparisons (false for NaN), each
+/// turned into four mask bits, exactly the scalar `δ > t`, `δ ≤ t` and `δ < −1`.
 #[inline(always)]
 fn classify_full_word(r: &[f32; 64], r0: impl Fn(usize) -> f32, threshold: f32) -> [u64; 3] {
-    let mut deformed = [0u8; 64];
-    let mut undeformed = [0u8; 64];
-    let mut bad = [0u8; 64];
-    for j in 0..64 {
-        let delta = r0(j) - r[j];
-        deformed[j] = u8::from(delta > threshold);
-        undeformed[j] = u8::from(delta <= threshold);
-        bad[j] = u8::from(delta < -1.0);
+    let (threshold, minus_one_m) = (f32x4::splat(threshold), f32x4::splat(-1.0));
+    let mut masks = [0u64; 3];
+    for i in (0..64).step_by(4) {
+        let delta =
+            f32x4::from([r0(i), r0(i + 1), r0(i + 2), r0(i + 3)]) - f32x4::from([r[i], r[i + 1], r[i + 2], r[i + 3]]);
+        masks[0] |= u64::from(delta.simd_gt(threshold).to_bitmask()) << i;
+        masks[1] |= u64::from(delta.simd_le(threshold).to_bitmask()) << i;
+        masks[2] |= u64::from(delta.simd_lt(minus_one_m).to_bitmask()) << i;
     }
-    [pack_bits(&deformed), pack_bits(&undeformed), pack_bits(&bad)]
-}
-
-/// Bit j of the result is byte j (0 or 1) of `bytes`.
-fn pack_bits(bytes: &[u8; 64]) -> u64 {
-    let mut mask = 0u64;
-    for (k, chunk) in bytes.chunks_exact(8).enumerate() {
-        let word = u64::from_le_bytes(chunk.try_into().expect("8 bytes"));
-        mask |= (word.wrapping_mul(0x0102_0408_1020_4080) >> 56) << (8 * k);
-    }
-    mask
+    masks
 }
 
 /// The radius of a reference that has one value wherever it has a reading (is not NaN), and the
