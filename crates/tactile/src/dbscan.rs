@@ -156,6 +156,8 @@ struct Grid {
     cells: Vec<Cell>,
     /// First sorted point of each non-empty octant, plus the point count.
     octant_start: Vec<u32>,
+    /// Each octant's place in its cell: bit a set for the upper half along axis a.
+    octant_code: Vec<u8>,
     index: CellIndex,
 }
 
@@ -218,6 +220,7 @@ impl Grid {
             cell_of: Vec::with_capacity(points.len()),
             cells: Vec::new(),
             octant_start: Vec::new(),
+            octant_code: Vec::new(),
             order,
             index,
         };
@@ -235,6 +238,7 @@ impl Grid {
             }
             if half != last_half {
                 self.octant_start.push(s as u32);
+                self.octant_code.push(((half[0] & 1) | (half[1] & 1) << 1 | (half[2] & 1) << 2) as u8);
                 last_half = half;
             }
             self.cell_of.push(self.cells.len() as u32 - 1);
@@ -385,27 +389,41 @@ impl Grid {
     fn merge_core_octants(&self, near: &Neighbourhoods, core: &[bool], sets: &mut DisjointSets) -> Components {
         let has_core: Vec<bool> =
             (0..self.octant_count()).map(|o| core[self.points_of_octant(o)].contains(&true)).collect();
+        let unite = |sets: &mut DisjointSets, a: &[u32], b: &[u32]| {
+            if !sets.same(a[0] as usize, b[0] as usize) && self.groups_touch(a, b, core) {
+                sets.union(a[0] as usize, b[0] as usize);
+            }
+        };
+        // Face neighbours first: they touch most often, and once they are united most of the
+        // other pairs are found united without a distance test.
         let mut components = Components::default();
         let mut octants = Vec::new();
         for c in 0..self.cell_count() {
             octants.clear();
             octants.extend(self.octants_of_cell(c).filter(|&o| has_core[o]).map(|o| o as u32));
-            for (i, &a) in octants.iter().enumerate() {
-                for &b in &octants[i + 1..] {
-                    if !sets.same(a as usize, b as usize) && self.groups_touch(&[a], &[b], core) {
-                        sets.union(a as usize, b as usize);
+            for faces in [true, false] {
+                for (i, &a) in octants.iter().enumerate() {
+                    for &b in &octants[i + 1..] {
+                        if ((self.octant_code[a as usize] ^ self.octant_code[b as usize]).count_ones() == 1) == faces {
+                            unite(sets, &[a], &[b]);
+                        }
                     }
                 }
             }
             components.push_cell(&octants, sets);
         }
-        for c in 0..self.cell_count() {
-            for points in near.of_cell(c) {
-                for d in self.cells_of(points).filter(|&d| d > c) {
-                    for a in components.of_cell(c) {
-                        for b in components.of_cell(d) {
-                            if !sets.same(a[0] as usize, b[0] as usize) && self.groups_touch(a, b, core) {
-                                sets.union(a[0] as usize, b[0] as usize);
+        for faces in [true, false] {
+            for c in 0..self.cell_count() {
+                let key = self.cells[c].key;
+                for points in near.of_cell(c) {
+                    for d in self.cells_of(points).filter(|&d| d > c) {
+                        let steps: i64 = (0..3).map(|a| (self.cells[d].key[a] - key[a]).abs()).sum();
+                        if (steps == 1) != faces {
+                            continue;
+                        }
+                        for a in components.of_cell(c) {
+                            for b in components.of_cell(d) {
+                                unite(sets, a, b);
                             }
                         }
                     }
