@@ -52,7 +52,7 @@ pub enum DbscanError {
     #[error("point {index} is not finite: {point:?}")]
     NonFinitePoint { index: usize, point: [f32; 3] },
     #[error(
-        "eps {eps_m} m is too small for a cloud {extent_m} m across: the grid would need more than 2^40 cells per axis"
+        "eps {eps_m} m is too small for a cloud {extent_m} m across: the grid would need more than 2^31 cells per axis"
     )]
     GridTooFine { eps_m: f64, extent_m: f64 },
 }
@@ -111,7 +111,8 @@ const CELL_GROW: f64 = 1.0 + 1e-9;
 /// The grid is indexed by a table over all its cells while it has at most this many cells, or 16
 /// per point; beyond, by binary search over its non-empty cells.
 const DENSE_TABLE_LIMIT: u64 = 1 << 20;
-const MAX_CELLS_PER_AXIS: f64 = (1u64 << 40) as f64;
+/// Half-cell coordinates must fit in u32.
+const MAX_CELLS_PER_AXIS: f64 = (1u64 << 31) as f64;
 
 /// The nine (dy, dz) row offsets around a cell, nearest first, so that neighbour counts reach
 /// `min_samples` early.
@@ -178,45 +179,56 @@ impl Grid {
         }
         let dims: [i64; 3] = std::array::from_fn(|a| ((hi[a] - lo[a]) / side) as i64 + 1);
         // Half-cell coordinates: the cell is `h >> 1`, the octant bit `h & 1` (doubling is exact,
-        // so both agree with the cell's own floor).
-        let half_keys: Vec<[i64; 3]> = points
+        // so both agree with the cell's own floor; p ≥ lo, so truncation is the floor).
+        let half_keys: Vec<[u32; 3]> = points
             .iter()
             .map(|p| {
                 std::array::from_fn(|a| {
-                    floor_to_i64((f64::from(p[a]) - lo[a]) * (2.0 / side)).clamp(0, 2 * dims[a] - 1)
+                    (((f64::from(p[a]) - lo[a]) * (2.0 / side)) as i64).clamp(0, 2 * dims[a] - 1) as u32
                 })
             })
             .collect();
-        let octant = |h: [i64; 3]| ((h[0] & 1) | (h[1] & 1) << 1 | (h[2] & 1) << 2) as usize;
+        let octants: Vec<u8> = half_keys.iter().map(|h| octant_code(*h)).collect();
         let table_cells = dims
             .iter()
             .try_fold(1u64, |acc, &d| acc.checked_mul(d as u64))
             .filter(|&t| t <= DENSE_TABLE_LIMIT.max(16 * points.len() as u64));
         let (order, index) = match table_cells {
             Some(cells) => {
-                let linear = |h: [i64; 3]| (((h[2] >> 1) * dims[1] + (h[1] >> 1)) * dims[0] + (h[0] >> 1)) as usize;
-                let (by_octant, _) = counting_sort(0..points.len() as u32, 8, |i| octant(half_keys[i as usize]));
+                let (nx, ny) = (dims[0] as usize, dims[1] as usize);
+                let linear: Vec<u32> = half_keys
+                    .iter()
+                    .map(|h| (((h[2] >> 1) as usize * ny + (h[1] >> 1) as usize) * nx + (h[0] >> 1) as usize) as u32)
+                    .collect();
+                let (by_octant, _) = counting_sort(0..points.len() as u32, 8, |i| octants[i as usize] as usize);
                 let (order, point_start) =
-                    counting_sort(by_octant.into_iter(), cells as usize, |i| linear(half_keys[i as usize]));
+                    counting_sort(by_octant.into_iter(), cells as usize, |i| linear[i as usize] as usize);
                 (order, CellIndex::Dense { dims, point_start })
             }
             None => {
                 let mut order: Vec<u32> = (0..points.len() as u32).collect();
                 order.sort_unstable_by_key(|&i| {
                     let h = half_keys[i as usize];
-                    (zyx(h.map(|c| c >> 1)), octant(h), i)
+                    ([h[2] >> 1, h[1] >> 1, h[0] >> 1], octants[i as usize], i)
                 });
                 (order, CellIndex::Sparse)
             }
         };
-        let coordinate = |axis: usize| order.iter().map(|&i| f64::from(points[i as usize][axis])).collect();
+        let (mut xs, mut ys, mut zs) =
+            (Vec::with_capacity(order.len()), Vec::with_capacity(order.len()), Vec::with_capacity(order.len()));
+        for &i in &order {
+            let p = points[i as usize];
+            xs.push(f64::from(p.x));
+            ys.push(f64::from(p.y));
+            zs.push(f64::from(p.z));
+        }
         let mut grid = Grid {
             eps2: eps * eps,
             inv_side: 1.0 / side,
             origin: lo,
-            xs: coordinate(0),
-            ys: coordinate(1),
-            zs: coordinate(2),
+            xs,
+            ys,
+            zs,
             cell_of: Vec::with_capacity(points.len()),
             cells: Vec::new(),
             octant_start: Vec::new(),
@@ -224,22 +236,22 @@ impl Grid {
             order,
             index,
         };
-        grid.collect_cells(&half_keys);
+        grid.collect_cells(&half_keys, &octants);
         Ok(grid)
     }
 
-    fn collect_cells(&mut self, half_keys: &[[i64; 3]]) {
-        let mut last_half = [i64::MIN; 3];
+    fn collect_cells(&mut self, half_keys: &[[u32; 3]], octants: &[u8]) {
+        let mut last_half = None;
         for (s, &i) in self.order.iter().enumerate() {
             let half = half_keys[i as usize];
-            let key = half.map(|h| h >> 1);
-            if self.cells.last().is_none_or(|c| c.key != key) {
-                self.cells.push(Cell { key, start: s as u32, first_octant: self.octant_start.len() as u32 });
-            }
-            if half != last_half {
+            if last_half != Some(half) {
+                let key = half.map(|h| i64::from(h >> 1));
+                if self.cells.last().is_none_or(|c| c.key != key) {
+                    self.cells.push(Cell { key, start: s as u32, first_octant: self.octant_start.len() as u32 });
+                }
                 self.octant_start.push(s as u32);
-                self.octant_code.push(((half[0] & 1) | (half[1] & 1) << 1 | (half[2] & 1) << 2) as u8);
-                last_half = half;
+                self.octant_code.push(octants[i as usize]);
+                last_half = Some(half);
             }
             self.cell_of.push(self.cells.len() as u32 - 1);
         }
@@ -436,14 +448,15 @@ impl Grid {
     /// Numbers the clusters by their lowest original core index and labels every point.
     fn label(&self, near: &Neighbourhoods, core: &[bool], sets: &mut DisjointSets) -> Clustering {
         let n = self.len();
-        let mut octant_of = vec![0u32; n];
+        let root: Vec<u32> = (0..self.octant_count()).map(|o| sets.find(o) as u32).collect();
+        let mut root_of = vec![0u32; n];
         for o in 0..self.octant_count() {
-            octant_of[self.points_of_octant(o)].fill(o as u32);
+            root_of[self.points_of_octant(o)].fill(root[o]);
         }
         let mut lowest_core = vec![u32::MAX; self.octant_count()];
         for s in (0..n).filter(|&s| core[s]) {
-            let root = sets.find(octant_of[s] as usize);
-            lowest_core[root] = lowest_core[root].min(self.order[s]);
+            let r = root_of[s] as usize;
+            lowest_core[r] = lowest_core[r].min(self.order[s]);
         }
         let mut roots: Vec<usize> = (0..self.octant_count()).filter(|&o| lowest_core[o] != u32::MAX).collect();
         roots.sort_unstable_by_key(|&r| lowest_core[r]);
@@ -451,7 +464,7 @@ impl Grid {
         for (k, &r) in roots.iter().enumerate() {
             cluster_of_root[r] = k as u32;
         }
-        let mut cluster_of_core = |s: usize| cluster_of_root[sets.find(octant_of[s] as usize)];
+        let cluster_of_core = |s: usize| cluster_of_root[root_of[s] as usize];
         let near_core = self.cells_near_core(near, core);
         let mut labels = vec![None; n];
         let mut is_core = vec![false; n];
@@ -462,7 +475,7 @@ impl Grid {
             labels[original] = if core[s] {
                 Some(cluster_of_core(s))
             } else if near_core[cell] {
-                self.border_cluster(s, near.of_cell(cell), core, &mut cluster_of_core)
+                self.border_cluster(s, near.of_cell(cell), core, cluster_of_core)
             } else {
                 None
             };
@@ -487,7 +500,7 @@ impl Grid {
         s: usize,
         rows: &[Range<usize>],
         core: &[bool],
-        mut cluster_of: impl FnMut(usize) -> u32,
+        cluster_of: impl Fn(usize) -> u32,
     ) -> Option<u32> {
         let p = self.point(s);
         let mut best: Option<u32> = None;
@@ -607,6 +620,11 @@ impl AnchorLabels {
         }
         if best == u8::MAX { 0 } else { best }
     }
+}
+
+/// An octant's place in its cell: bit a set for the upper half along axis a.
+fn octant_code(half_key: [u32; 3]) -> u8 {
+    ((half_key[0] & 1) | (half_key[1] & 1) << 1 | (half_key[2] & 1) << 2) as u8
 }
 
 /// `floor` without a libm call (the default x86-64 target has no rounding instruction).
