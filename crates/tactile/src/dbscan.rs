@@ -319,12 +319,16 @@ impl Grid {
     /// The non-empty point ranges of the nine rows, three cells long, around cell `key`, nearest
     /// first: every point within eps of a point of the cell lies in them.
     fn rows_near(&self, [x, y, z]: [i64; 3], out: &mut Vec<Range<usize>>) {
+        // Whether a row is empty is data, not a pattern: keep it out of the branches.
+        let mut rows: [Range<usize>; ROWS_NEAREST_FIRST.len()] = Default::default();
+        let mut kept = 0;
         for &(dy, dz) in &ROWS_NEAREST_FIRST {
             let points = self.row(x - 1, x + 1, y + dy, z + dz);
-            if !points.is_empty() {
-                out.push(points);
-            }
+            let found = !points.is_empty();
+            rows[kept] = points;
+            kept += usize::from(found);
         }
+        out.extend_from_slice(&rows[..kept]);
     }
 
     /// The cell coordinates of a point.
@@ -424,21 +428,21 @@ impl Grid {
             }
             components.push_cell(&octants, sets);
         }
-        for faces in [true, false] {
-            for c in 0..self.cell_count() {
-                let key = self.cells[c].key;
-                for points in near.of_cell(c) {
-                    for d in self.cells_of(points).filter(|&d| d > c) {
-                        let steps: i64 = (0..3).map(|a| (self.cells[d].key[a] - key[a]).abs()).sum();
-                        if (steps == 1) != faces {
-                            continue;
-                        }
-                        for a in components.of_cell(c) {
-                            for b in components.of_cell(d) {
-                                unite(sets, a, b);
-                            }
-                        }
-                    }
+        let has_core_cell: Vec<bool> = (0..self.cell_count()).map(|c| components.of_cell(c).next().is_some()).collect();
+        let (mut faces, mut others) = (Vec::new(), Vec::new());
+        for c in (0..self.cell_count()).filter(|&c| has_core_cell[c]) {
+            let key = self.cells[c].key;
+            for points in near.of_cell(c) {
+                for d in self.cells_of(points).filter(|&d| d > c && has_core_cell[d]) {
+                    let steps: i64 = (0..3).map(|a| (self.cells[d].key[a] - key[a]).abs()).sum();
+                    if steps == 1 { &mut faces } else { &mut others }.push((c, d));
+                }
+            }
+        }
+        for &(c, d) in faces.iter().chain(&others) {
+            for a in components.of_cell(c) {
+                for b in components.of_cell(d) {
+                    unite(sets, a, b);
                 }
             }
         }
