@@ -366,22 +366,29 @@ impl Grid {
                 }
             }
             let rows = near.of_cell(c);
-            if rows.iter().map(ExactSizeIterator::len).sum::<usize>() < min_samples {
+            let candidates = rows.iter().map(ExactSizeIterator::len).sum::<usize>();
+            if candidates < min_samples {
                 continue;
             }
             for s in self.points_of_cell(c) {
-                core[s] = core[s] || self.has_min_neighbours(&self.point(s), rows, min_samples);
+                core[s] = core[s] || self.has_min_neighbours(&self.point(s), rows, candidates, min_samples);
             }
         }
         core
     }
 
-    fn has_min_neighbours(&self, p: &[f64; 3], rows: &[Range<usize>], min_samples: usize) -> bool {
-        let mut count = 0;
+    /// Whether `min_samples` points of `rows` (`candidates` in all) lie within eps of `p`; it
+    /// stops as soon as the count reaches it, or can no longer reach it.
+    fn has_min_neighbours(&self, p: &[f64; 3], rows: &[Range<usize>], candidates: usize, min_samples: usize) -> bool {
+        let (mut count, mut unseen) = (0, candidates);
         for points in rows {
+            unseen -= points.len();
             count += self.count_within(p, points.clone());
             if count >= min_samples {
                 return true;
+            }
+            if count + unseen < min_samples {
+                return false;
             }
         }
         false
