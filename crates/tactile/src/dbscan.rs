@@ -615,13 +615,14 @@ impl AnchorLabels {
         Ok(Some(Self { grid, labels }))
     }
 
-    /// The lowest label of an anchor within eps of `p`, or 0.
-    pub(crate) fn label_near(&self, p: &Point3<f32>) -> u8 {
+    /// The lowest label of an anchor within eps of `p`, or 0. `rows` is scratch space, kept by
+    /// the caller so that a frame's pixels share one allocation.
+    pub(crate) fn label_near(&self, p: &Point3<f32>, rows: &mut Vec<Range<usize>>) -> u8 {
         let q = [f64::from(p.x), f64::from(p.y), f64::from(p.z)];
-        let mut rows = Vec::with_capacity(ROWS_NEAREST_FIRST.len());
-        self.grid.rows_near(self.grid.key_of(&q), &mut rows);
+        rows.clear();
+        self.grid.rows_near(self.grid.key_of(&q), rows);
         let mut best = u8::MAX;
-        for t in rows.into_iter().flatten() {
+        for t in rows.iter().flat_map(Clone::clone) {
             if self.labels[t] < best && self.grid.within_eps(&q, &self.grid.point(t)) {
                 best = self.labels[t];
                 if best == 1 {

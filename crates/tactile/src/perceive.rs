@@ -314,9 +314,10 @@ impl Perceiver {
         let anchor_points: Vec<Point3<f32>> = anchors.iter().map(|&i| perception.points_m[i]).collect();
         let anchor_labels: Vec<u8> = anchors.iter().map(|&i| perception.labels[i]).collect();
         if let Some(lookup) = AnchorLabels::new(&anchor_points, &anchor_labels, self.config.dbscan.eps_m)? {
+            let mut rows = Vec::new();
             for (pixel, p) in deformed {
                 if pixel < labels.len() {
-                    labels[pixel] = lookup.label_near(&p);
+                    labels[pixel] = lookup.label_near(&p, &mut rows);
                 }
             }
         }
