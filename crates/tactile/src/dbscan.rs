@@ -106,8 +106,9 @@ pub fn dbscan(points: &[Point3<f32>], params: &DbscanParams) -> Result<Clusterin
     Ok(grid.label(&near, &sorted_core, &mut sets))
 }
 
-/// Margin that keeps a cell's side above eps, and an octant's diagonal under eps, despite rounding.
-const CELL_GROW: f64 = 1.0 + 1e-9;
+/// Margin that keeps a cell's side above eps, and an octant's diagonal under eps, despite the
+/// rounding of cell coordinates (about 1e-16 of them, so up to 1e-7 cells on the largest grid).
+const CELL_GROW: f64 = 1.0 + 1e-6;
 /// The grid is indexed by a table over all its cells while it has at most this many cells, or 16
 /// per point; beyond, by binary search over its non-empty cells.
 const DENSE_TABLE_LIMIT: u64 = 1 << 20;
@@ -331,9 +332,11 @@ impl Grid {
         out.extend_from_slice(&rows[..kept]);
     }
 
-    /// The cell coordinates of a point.
+    /// The cell coordinates of a point, which may lie outside the grid; clamped far outside it
+    /// (the grid has at most 2^31 cells per axis) so that neighbouring coordinates never overflow.
     fn key_of(&self, p: &[f64; 3]) -> [i64; 3] {
-        std::array::from_fn(|a| floor_to_i64((p[a] - self.origin[a]) * self.inv_side))
+        const FAR: i64 = 1 << 40;
+        std::array::from_fn(|a| floor_to_i64((p[a] - self.origin[a]) * self.inv_side).clamp(-FAR, FAR))
     }
 
     fn within_eps(&self, a: &[f64; 3], b: &[f64; 3]) -> bool {
@@ -642,7 +645,7 @@ fn octant_code(half_key: [u32; 3]) -> u8 {
 /// `floor` without a libm call (the default x86-64 target has no rounding instruction).
 fn floor_to_i64(x: f64) -> i64 {
     let t = x as i64;
-    if (t as f64) > x { t - 1 } else { t }
+    if (t as f64) > x { t.saturating_sub(1) } else { t }
 }
 
 fn zyx(key: [i64; 3]) -> (i64, i64, i64) {
@@ -876,6 +879,15 @@ mod tests {
         let fullest = (0..grid.octant_count()).map(|o| grid.points_of_octant(o).len()).max().unwrap();
         assert!(fullest >= p.min_samples, "the fullest octant holds {fullest} points");
         assert_eq!(dbscan(&points, &p).unwrap(), dbscan_brute_force(&points, &p));
+    }
+
+    #[test]
+    fn a_query_far_outside_the_anchor_grid_finds_no_label() {
+        // 1 m from the only anchor at eps 1e-20 m: 1e20 cells away, beyond i64.
+        let anchors = AnchorLabels::new(&[Point3::new(0.0, 0.0, 0.0)], &[1], 1e-20).unwrap().unwrap();
+        let mut rows = Vec::new();
+        assert_eq!(anchors.label_near(&Point3::new(1.0, -1.0, 0.0), &mut rows), 0);
+        assert_eq!(anchors.label_near(&Point3::new(0.0, 0.0, 0.0), &mut rows), 1);
     }
 
     proptest! {
