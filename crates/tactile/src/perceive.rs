@@ -33,7 +33,7 @@ use rand_distr::{Binomial, Distribution, Hypergeometric};
 use serde::{Deserialize, Serialize};
 use std::path::Path;
 use thiserror::Error;
-use wide::f32x4;
+use wide::{f32x8, i8x16, i16x8, u8x16};
 
 /// Every parameter of the perception step; the defaults are the paper's (§III-B).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -605,38 +605,49 @@ fn merge_sorted(a: &[u32], b: &[u32]) -> Vec<u32> {
 /// (δ < −1 m: an infinite r) points among up to 64; a NaN in r or r₀ is in none of them.
 fn classify_word(r: &[f32], r0: &[f32], threshold: f32) -> [u64; 3] {
     if let (Ok(r), Ok(r0)) = (<&[f32; 64]>::try_from(r), <&[f32; 64]>::try_from(r0)) {
-        return classify_full_word(r, |j| r0[j], threshold);
+        return classify_full_word(r, &wide::bytemuck::cast(*r0), threshold);
     }
     let mut padded = ([f32::NAN; 64], [f32::NAN; 64]);
     padded.0[..r.len()].copy_from_slice(r);
     padded.1[..r0.len()].copy_from_slice(r0);
-    classify_full_word(&padded.0, |j| padded.1[j], threshold)
+    classify_full_word(&padded.0, &wide::bytemuck::cast(padded.1), threshold)
 }
 
 /// [`classify_word`] against the same reference radius `r0` for every point.
 fn classify_word_uniform(r: &[f32], r0: f32, threshold: f32) -> [u64; 3] {
+    let r0 = [f32x8::splat(r0); 8];
     if let Ok(r) = <&[f32; 64]>::try_from(r) {
-        return classify_full_word(r, |_| r0, threshold);
+        return classify_full_word(r, &r0, threshold);
     }
     let mut padded = [f32::NAN; 64];
     padded[..r.len()].copy_from_slice(r);
-    classify_full_word(&padded, |_| r0, threshold)
+    classify_full_word(&padded, &r0, threshold)
 }
 
-/// Four lanes at a time: δ = r₀ − r in f32 and three ordered comparisons (false for NaN), each
-/// turned into four mask bits, exactly the scalar `δ > t`, `δ ≤ t` and `δ < −1`.
+/// Eight lanes at a time: δ = r₀ − r in f32 and three ordered comparisons (false for NaN),
+/// exactly the scalar `δ > t`, `δ ≤ t` and `δ < −1`. Each comparison's lane masks (all ones or
+/// zero) are narrowed, 16 lanes to 16 bytes, to one 16-bit movemask.
 #[inline(always)]
-fn classify_full_word(r: &[f32; 64], r0: impl Fn(usize) -> f32, threshold: f32) -> [u64; 3] {
-    let (threshold, minus_one_m) = (f32x4::splat(threshold), f32x4::splat(-1.0));
+fn classify_full_word(r: &[f32; 64], r0: &[f32x8; 8], threshold: f32) -> [u64; 3] {
+    let r: [f32x8; 8] = wide::bytemuck::cast(*r);
+    let (threshold, minus_one_m) = (f32x8::splat(threshold), f32x8::splat(-1.0));
     let mut masks = [0u64; 3];
-    for i in (0..64).step_by(4) {
-        let delta =
-            f32x4::from([r0(i), r0(i + 1), r0(i + 2), r0(i + 3)]) - f32x4::from([r[i], r[i + 1], r[i + 2], r[i + 3]]);
-        masks[0] |= u64::from(delta.simd_gt(threshold).to_bitmask()) << i;
-        masks[1] |= u64::from(delta.simd_le(threshold).to_bitmask()) << i;
-        masks[2] |= u64::from(delta.simd_lt(minus_one_m).to_bitmask()) << i;
+    for k in 0..4 {
+        let (a, b) = (r0[2 * k] - r[2 * k], r0[2 * k + 1] - r[2 * k + 1]);
+        let shift = 16 * k;
+        masks[0] |= u64::from(bits_of(a.simd_gt(threshold), b.simd_gt(threshold))) << shift;
+        masks[1] |= u64::from(bits_of(a.simd_le(threshold), b.simd_le(threshold))) << shift;
+        masks[2] |= u64::from(bits_of(a.simd_lt(minus_one_m), b.simd_lt(minus_one_m))) << shift;
     }
     masks
+}
+
+/// The sign bits of two eight-lane masks, as 16 bits.
+#[inline(always)]
+fn bits_of(low: f32x8, high: f32x8) -> u32 {
+    use wide::bytemuck::cast;
+    let halves = [i16x8::from_i32x8_saturate(cast(low)), i16x8::from_i32x8_saturate(cast(high))];
+    cast::<i8x16, u8x16>(i8x16::from_i16x16_saturate(cast(halves))).to_bitmask()
 }
 
 /// The radius of a reference that has one value wherever it has a reading (is not NaN), and the

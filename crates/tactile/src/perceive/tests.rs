@@ -284,3 +284,36 @@ fn bit_packing_matches_the_naive_loop() {
     bad[77] = -0.001;
     assert_eq!(Candidates::scan(&bad, &r0, 0.003).err(), Some(77));
 }
+
+#[test]
+fn the_vector_scan_equals_the_scalar_rule() {
+    // Both scans, per-pixel and uniform reference, against δ = r₀ − r > t in scalar f32, on
+    // exact ties (powers of two, so that r₀ − r = t exactly), values one ulp either side, NaN
+    // and an infinite radius.
+    use rand::{Rng, SeedableRng};
+    let (r0, threshold) = (2f32.powi(-6), 2f32.powi(-8));
+    let tie = r0 - threshold;
+    assert_eq!(r0 - tie, threshold);
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(9);
+    let mut r: Vec<f32> = (0..1000)
+        .map(|i| match i % 7 {
+            0 => f32::NAN,
+            1 => tie,
+            2 => f32::from_bits(tie.to_bits() + 1),
+            3 => f32::from_bits(tie.to_bits() - 1),
+            _ => rng.random_range(0.010..0.016),
+        })
+        .collect();
+    let deformed: Vec<u32> = (0..1000).filter(|&i| r0 - r[i as usize] > threshold).collect();
+    let undeformed = r.iter().filter(|&&ri| r0 - ri <= threshold).count();
+    let known = vec![u64::MAX; r.len().div_ceil(64)];
+    for c in [Candidates::scan(&r, &vec![r0; r.len()], threshold), Candidates::scan_uniform(&r, r0, &known, threshold)]
+    {
+        let c = c.unwrap();
+        assert_eq!(c.deformed, deformed);
+        assert_eq!(c.undeformed_count, undeformed);
+    }
+    r[500] = f32::INFINITY;
+    assert_eq!(Candidates::scan(&r, &vec![r0; r.len()], threshold).err(), Some(500));
+    assert_eq!(Candidates::scan_uniform(&r, r0, &known, threshold).err(), Some(500));
+}
