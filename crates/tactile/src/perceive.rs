@@ -236,18 +236,22 @@ impl Perceiver {
         .map_err(|i| self.bad_depth(depth, i))?;
         let chosen = candidates.sample(&self.config);
         let width = depth.width() as usize;
-        let (r, r0, dirs) = (depth.r_m(), self.reference.r_m(), self.directions.as_slice());
-        let mut input = SampledPoints::with_capacity(chosen.len());
-        for &i in &chosen {
-            let k = i as usize;
-            let d = dirs[k];
-            input.push(
-                Point3::new(r[k] * d[0], r[k] * d[1], r[k] * d[2]),
-                i,
-                [(k % width) as f32, (k / width) as f32],
-                r0[k] - r[k],
-            );
-        }
+        let (r, dirs) = (depth.r_m(), self.directions.as_slice());
+        // The sampled pixels are scattered over a frame and a direction table of megabytes: a
+        // loop that does nothing but these loads lets the processor overlap their cache misses.
+        let points = chosen
+            .iter()
+            .map(|&i| {
+                let (d, r) = (dirs[i as usize], r[i as usize]);
+                Point3::new(r * d[0], r * d[1], r * d[2])
+            })
+            .collect();
+        let deformation = match &self.uniform_reference {
+            Some((r0, _)) => chosen.iter().map(|&i| r0 - r[i as usize]).collect(),
+            None => chosen.iter().map(|&i| self.reference.r_m()[i as usize] - r[i as usize]).collect(),
+        };
+        let pixels = chosen.iter().map(|&i| [(i as usize % width) as f32, (i as usize / width) as f32]).collect();
+        let input = SampledPoints { points, source: chosen, pixels, deformation };
         self.finish(input, candidates.deformed.len())
     }
 
