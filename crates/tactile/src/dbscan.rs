@@ -412,7 +412,7 @@ impl Grid {
     /// Unites every two octants that hold core points within eps of each other, in two steps: the
     /// octants of each cell into its components, then the components of neighbouring cells. On
     /// a dense cloud a cell is one component, so neighbouring cells cost one comparison of roots.
-    fn merge_core_octants(&self, near: &Neighbourhoods, core: &[bool], sets: &mut DisjointSets) -> Components {
+    fn merge_core_octants(&self, near: &Neighbourhoods, core: &[bool], sets: &mut DisjointSets) {
         let has_core: Vec<bool> =
             (0..self.octant_count()).map(|o| core[self.points_of_octant(o)].contains(&true)).collect();
         let unite = |sets: &mut DisjointSets, a: &[u32], b: &[u32]| {
@@ -456,7 +456,6 @@ impl Grid {
                 }
             }
         }
-        components
     }
 
     /// Numbers the clusters by their lowest original core index and labels every point.
