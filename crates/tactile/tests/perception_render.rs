@@ -18,10 +18,11 @@
 //! the pieces of a contact: a resting screw presses in with its head and its tip, a paper clip or
 //! a washer with two stretches of wire, and nothing in the depth image tells them from two objects
 //! 2 mm apart (the bottleneck deformation between two pieces of one object, 1.9–3.0 mm, and
-//! between two objects, up to 2.5 mm, overlap; so do their gaps, 0.9–2.6 mm). Centroid error
-//! median 0.08 mm, 87 % within 0.5 mm. Long axis within 1° for the screws, the capsule and the
-//! dowel pin (the 34 of 59 single elongated objects seen as one cluster). The assertions below are
-//! floors under these figures.
+//! between two objects, up to 2.5 mm, overlap; so do their gaps, 0.9–2.6 mm; over all 977 pairs
+//! of DBSCAN clusters in 300 scenes, a linear rule on gap, bottleneck and bottleneck / depth
+//! fitted to those very pairs still errs on 13). Centroid error median 0.08 mm, 87 % within
+//! 0.5 mm. Long axis within 1° for the screws, the capsule and the dowel pin (the 34 of 59 single
+//! elongated objects seen as one cluster). The assertions below are floors under these figures.
 
 use nalgebra::{Isometry3, Point3, Rotation3, UnitQuaternion, Vector3};
 use pinch_sim::objects::Geometry;
