@@ -101,9 +101,11 @@ pub fn dbscan(points: &[Point3<f32>], params: &DbscanParams) -> Result<Clusterin
     let grid = Grid::build(points, params.eps_m)?;
     let near = Neighbourhoods::of(&grid);
     let sorted_core = grid.core_points(&near, params.min_samples);
+    let core_cells: Vec<bool> =
+        (0..grid.cell_count()).map(|c| sorted_core[grid.points_of_cell(c)].contains(&true)).collect();
     let mut sets = DisjointSets::new(grid.octant_count());
-    grid.merge_core_octants(&near, &sorted_core, &mut sets);
-    Ok(grid.label(&near, &sorted_core, &mut sets))
+    grid.merge_core_octants(&near, &sorted_core, &core_cells, &mut sets);
+    Ok(grid.label(&near, &sorted_core, &core_cells, &mut sets))
 }
 
 /// Margin that keeps a cell's side above eps, and an octant's diagonal under eps, despite the
@@ -412,7 +414,8 @@ impl Grid {
     /// Unites every two octants that hold core points within eps of each other, in two steps: the
     /// octants of each cell into its components, then the components of neighbouring cells. On
     /// a dense cloud a cell is one component, so neighbouring cells cost one comparison of roots.
-    fn merge_core_octants(&self, near: &Neighbourhoods, core: &[bool], sets: &mut DisjointSets) {
+    /// `core_cells[c]`: whether cell c holds a core point.
+    fn merge_core_octants(&self, near: &Neighbourhoods, core: &[bool], core_cells: &[bool], sets: &mut DisjointSets) {
         let has_core: Vec<bool> =
             (0..self.octant_count()).map(|o| core[self.points_of_octant(o)].contains(&true)).collect();
         let unite = |sets: &mut DisjointSets, a: &[u32], b: &[u32]| {
@@ -438,12 +441,11 @@ impl Grid {
             }
             components.push_cell(&octants, sets);
         }
-        let has_core_cell: Vec<bool> = (0..self.cell_count()).map(|c| components.of_cell(c).next().is_some()).collect();
         let (mut faces, mut others) = (Vec::new(), Vec::new());
-        for c in (0..self.cell_count()).filter(|&c| has_core_cell[c]) {
+        for c in (0..self.cell_count()).filter(|&c| core_cells[c]) {
             let key = self.cells[c].key;
             for points in near.of_cell(c) {
-                for d in self.cells_of(points).filter(|&d| d > c && has_core_cell[d]) {
+                for d in self.cells_of(points).filter(|&d| d > c && core_cells[d]) {
                     let steps: i64 = (0..3).map(|a| (self.cells[d].key[a] - key[a]).abs()).sum();
                     if steps == 1 { &mut faces } else { &mut others }.push((c, d));
                 }
@@ -459,7 +461,7 @@ impl Grid {
     }
 
     /// Numbers the clusters by their lowest original core index and labels every point.
-    fn label(&self, near: &Neighbourhoods, core: &[bool], sets: &mut DisjointSets) -> Clustering {
+    fn label(&self, near: &Neighbourhoods, core: &[bool], core_cells: &[bool], sets: &mut DisjointSets) -> Clustering {
         let n = self.len();
         let root: Vec<u32> = (0..self.octant_count()).map(|o| sets.find(o) as u32).collect();
         let mut root_of = vec![0u32; n];
@@ -478,7 +480,7 @@ impl Grid {
             cluster_of_root[r] = k as u32;
         }
         let cluster_of_core = |s: usize| cluster_of_root[root_of[s] as usize];
-        let near_core = self.cells_near_core(near, core);
+        let near_core = self.cells_near_core(near, core_cells);
         let mut labels = vec![None; n];
         let mut is_core = vec![false; n];
         for s in 0..n {
@@ -498,11 +500,9 @@ impl Grid {
 
     /// Per cell: whether a cell of its neighbourhood holds a core point (only then can its points
     /// be border points).
-    fn cells_near_core(&self, near: &Neighbourhoods, core: &[bool]) -> Vec<bool> {
-        let has_core: Vec<bool> =
-            (0..self.cell_count()).map(|c| core[self.points_of_cell(c)].contains(&true)).collect();
+    fn cells_near_core(&self, near: &Neighbourhoods, core_cells: &[bool]) -> Vec<bool> {
         (0..self.cell_count())
-            .map(|c| near.of_cell(c).iter().any(|points| has_core[self.cells_of(points)].contains(&true)))
+            .map(|c| near.of_cell(c).iter().any(|points| core_cells[self.cells_of(points)].contains(&true)))
             .collect()
     }
 

@@ -267,11 +267,12 @@ impl Perceiver {
         let r0: Vec<f32> = projected.iter().map(|&(_, r0)| r0).collect();
         let candidates = Candidates::scan(&r, &r0, self.threshold()).expect("finite points have finite radii");
         let chosen = candidates.sample(&self.config);
-        let mut input = SampledPoints::with_capacity(chosen.len());
-        for &i in &chosen {
-            let k = i as usize;
-            input.push(cloud.points_m[k], i, projected[k].0, r0[k] - r[k]);
-        }
+        let input = SampledPoints {
+            points: chosen.iter().map(|&i| cloud.points_m[i as usize]).collect(),
+            pixels: chosen.iter().map(|&i| projected[i as usize].0).collect(),
+            deformation: chosen.iter().map(|&i| r0[i as usize] - r[i as usize]).collect(),
+            source: chosen,
+        };
         self.finish(input, candidates.deformed.len())
     }
 
@@ -407,24 +408,6 @@ struct SampledPoints {
     source: Vec<u32>,
     pixels: Vec<[f32; 2]>,
     deformation: Vec<f32>,
-}
-
-impl SampledPoints {
-    fn with_capacity(n: usize) -> Self {
-        Self {
-            points: Vec::with_capacity(n),
-            source: Vec::with_capacity(n),
-            pixels: Vec::with_capacity(n),
-            deformation: Vec::with_capacity(n),
-        }
-    }
-
-    fn push(&mut self, point: Point3<f32>, source: u32, pixel: [f32; 2], deformation: f32) {
-        self.points.push(point);
-        self.source.push(source);
-        self.pixels.push(pixel);
-        self.deformation.push(deformation);
-    }
 }
 
 /// The deformed points (a list) and the undeformed ones (a bitmask per 64 points, with counts),
