@@ -504,17 +504,23 @@ impl Candidates {
             let ranks = distinct_sorted(rng, u, amount);
             return self.undeformed_at_ranks(&ranks);
         }
+        // Branch-free acceptance: whether a draw is fresh is a coin toss the predictor cannot
+        // learn. Marking a deformed point as taken is harmless, since only undeformed ones count.
         let mut taken = vec![0u64; self.undeformed_masks.len()];
-        let mut remaining = amount;
-        while remaining > 0 {
+        let mut picked = vec![0u32; amount + 1];
+        let mut count = 0;
+        while count < amount {
             let i = rng.random_range(0..self.len);
             let (word, bit) = (i / 64, 1u64 << (i % 64));
-            if self.undeformed_masks[word] & !taken[word] & bit != 0 {
-                taken[word] |= bit;
-                remaining -= 1;
-            }
+            let fresh = self.undeformed_masks[word] & !taken[word] & bit != 0;
+            taken[word] |= bit;
+            picked[count] = i as u32;
+            count += usize::from(fresh);
         }
-        set_bits(&taken)
+        picked.truncate(amount);
+        // Radix sort: a comparison sort of scattered picks mispredicts at almost every step.
+        radsort::sort(&mut picked);
+        picked
     }
 
     /// The point indices of the undeformed points with the given ascending ranks.
@@ -546,14 +552,12 @@ fn distinct_sorted(rng: &mut ChaCha8Rng, length: usize, amount: usize) -> Vec<u3
         return picked;
     }
     let mut taken = vec![0u64; length.div_ceil(64)];
-    let mut remaining = amount;
-    while remaining > 0 {
+    let mut count = 0;
+    while count < amount {
         let i = rng.random_range(0..length);
         let (word, bit) = (i / 64, 1u64 << (i % 64));
-        if taken[word] & bit == 0 {
-            taken[word] |= bit;
-            remaining -= 1;
-        }
+        count += usize::from(taken[word] & bit == 0);
+        taken[word] |= bit;
     }
     set_bits(&taken)
 }
