@@ -100,12 +100,21 @@ pub fn dbscan(points: &[Point3<f32>], params: &DbscanParams) -> Result<Clusterin
     }
     let grid = Grid::build(points, params.eps_m)?;
     let near = Neighbourhoods::of(&grid);
-    let sorted_core = grid.core_points(&near, params.min_samples);
+    let sorted_core = core_flags(&grid, &near, params.min_samples);
     let core_cells: Vec<bool> =
         (0..grid.cell_count()).map(|c| sorted_core[grid.points_of_cell(c)].contains(&true)).collect();
     let mut sets = DisjointSets::new(grid.octant_count());
     grid.merge_core_octants(&near, &sorted_core, &core_cells, &mut sets);
     Ok(grid.label(&near, &sorted_core, &core_cells, &mut sets))
+}
+
+/// [`Grid::core_points`], compiled also for AVX2 and chosen at run time: its neighbour counts are
+/// most of DBSCAN's time, and four f64 lanes count twice as many points a step as SSE2's two.
+/// Every version does the same IEEE f64 arithmetic (Rust never fuses a multiply and an add on
+/// its own), so all find the same core points.
+#[multiversion::multiversion(targets("x86_64+avx2"))]
+fn core_flags(grid: &Grid, near: &Neighbourhoods, min_samples: usize) -> Vec<bool> {
+    grid.core_points(near, min_samples)
 }
 
 /// Margin that keeps a cell's side above eps, and an octant's diagonal under eps, despite the
@@ -263,10 +272,12 @@ impl Grid {
         self.octant_start.push(points);
     }
 
+    #[inline(always)]
     fn len(&self) -> usize {
         self.order.len()
     }
 
+    #[inline(always)]
     fn cell_count(&self) -> usize {
         self.cells.len() - 1
     }
@@ -275,18 +286,22 @@ impl Grid {
         self.octant_start.len() - 1
     }
 
+    #[inline(always)]
     fn point(&self, s: usize) -> [f64; 3] {
         [self.xs[s], self.ys[s], self.zs[s]]
     }
 
+    #[inline(always)]
     fn points_of_cell(&self, c: usize) -> Range<usize> {
         self.cells[c].start as usize..self.cells[c + 1].start as usize
     }
 
+    #[inline(always)]
     fn octants_of_cell(&self, c: usize) -> Range<usize> {
         self.cells[c].first_octant as usize..self.cells[c + 1].first_octant as usize
     }
 
+    #[inline(always)]
     fn points_of_octant(&self, o: usize) -> Range<usize> {
         self.octant_start[o] as usize..self.octant_start[o + 1] as usize
     }
@@ -347,6 +362,7 @@ impl Grid {
     }
 
     /// How many points of `points` lie within eps of `p`.
+    #[inline(always)]
     fn count_within(&self, p: &[f64; 3], points: Range<usize>) -> usize {
         let (xs, ys, zs) = (&self.xs[points.clone()], &self.ys[points.clone()], &self.zs[points]);
         xs.iter()
@@ -361,6 +377,7 @@ impl Grid {
 
     /// Core flags in sorted order. An octant holding `min_samples` points is all core points (its
     /// diagonal is under eps); when the rows around a cell hold fewer, none of its points is one.
+    #[inline(always)]
     fn core_points(&self, near: &Neighbourhoods, min_samples: usize) -> Vec<bool> {
         let mut core = vec![false; self.len()];
         for c in 0..self.cell_count() {
@@ -384,6 +401,7 @@ impl Grid {
 
     /// Whether `min_samples` points of `rows` (`candidates` in all) lie within eps of `p`; it
     /// stops as soon as the count reaches it, or can no longer reach it.
+    #[inline(always)]
     fn has_min_neighbours(&self, p: &[f64; 3], rows: &[Range<usize>], candidates: usize, min_samples: usize) -> bool {
         let (mut count, mut unseen) = (0, candidates);
         for points in rows {
@@ -878,6 +896,21 @@ mod tests {
         let fullest = (0..grid.octant_count()).map(|o| grid.points_of_octant(o).len()).max().unwrap();
         assert!(fullest >= p.min_samples, "the fullest octant holds {fullest} points");
         assert_eq!(dbscan(&points, &p).unwrap(), dbscan_brute_force(&points, &p));
+    }
+
+    #[test]
+    fn the_dispatched_core_test_equals_the_portable_one() {
+        // `core_flags` runs the AVX2 version where the processor has it; `core_points` called
+        // here is compiled for the crate's base target. Exact ties at eps on the lattice.
+        let lattice: Vec<Point3<f32>> =
+            (0..512).map(|i| Point3::new((i % 8) as f32, ((i / 8) % 8) as f32, (i / 64) as f32)).collect();
+        for (points, p) in [(pressed_cap(7, 3000, 0.9, 0.3, 0.003), params(0.001, 30)), (lattice, params(1.0, 7))] {
+            let grid = Grid::build(&points, p.eps_m).unwrap();
+            let near = Neighbourhoods::of(&grid);
+            let portable = grid.core_points(&near, p.min_samples);
+            assert!(portable.contains(&true) && portable.contains(&false));
+            assert_eq!(core_flags(&grid, &near, p.min_samples), portable);
+        }
     }
 
     #[test]
