@@ -20,8 +20,10 @@
 //! 2 mm apart (the bottleneck deformation between two pieces of one object, 1.9–3.0 mm, and
 //! between two objects, up to 2.5 mm, overlap; so do their gaps, 0.9–2.6 mm; over all 977 pairs
 //! of DBSCAN clusters in 300 scenes, a linear rule on gap, bottleneck and bottleneck / depth
-//! fitted to those very pairs still errs on 13). Centroid error median 0.08 mm, 87 % within
-//! 0.5 mm. Long axis within 1° for the screws, the capsule and the dowel pin (the 34 of 59 single
+//! fitted to those very pairs still errs on 13). Centroid error median 0.08 mm, 86.7 % of 878
+//! objects within 0.5 mm; the same pieces account for most of the rest: 101 of the 117
+//! centroids off by more belong to objects deformed in two pieces, of which one became the
+//! cluster, and 97.9 % of the 752 objects deformed in one piece are within 0.5 mm. Long axis within 1° for the screws, the capsule and the dowel pin (the 34 of 59 single
 //! elongated objects seen as one cluster). The assertions below are floors under these figures.
 
 use nalgebra::{Isometry3, Point3, Rotation3, UnitQuaternion, Vector3};
@@ -40,6 +42,8 @@ const MIN_RIGHT_COUNT: f64 = 0.6;
 const MIN_RIGHT_COUNT_ONE_PIECE: f64 = 0.9;
 /// Fraction of correctly counted objects whose centroid must lie within 0.5 mm of the truth.
 const MIN_WITHIN_HALF_MM: f64 = 0.8;
+/// The same over the objects whose deformed region is one piece.
+const MIN_WITHIN_HALF_MM_ONE_PIECE: f64 = 0.95;
 /// The issue's bound on the long-axis error of elongated objects.
 const MAX_AXIS_ERROR_DEG: f64 = 5.0;
 
@@ -190,6 +194,7 @@ fn rendered_presses_are_counted_located_and_oriented() {
     let mut rng = ChaCha8Rng::seed_from_u64(2024);
     let (mut right_count, mut errors_mm, mut axis_errors_deg, mut rejected) = (0usize, Vec::new(), Vec::new(), 0usize);
     let (mut one_piece_scenes, mut right_one_piece, mut single_elongated) = (0usize, 0usize, 0usize);
+    let mut one_piece_errors_mm = Vec::new();
     let mut failures = Vec::new();
     let mut case = 0;
     while case < cases {
@@ -201,10 +206,13 @@ fn rendered_presses_are_counted_located_and_oriented() {
         };
         let p = perceiver.perceive_depth(&scene.render.depth).unwrap();
         let owner = deformed_owner(&calib, &scene.render, config.deformation_threshold_m as f32);
-        let one_piece = (0..count).all(|k| {
-            let region = gel_points(scene.render.depth.r_m(), &map, |i| owner[i] as usize == k + 1);
-            dbscan(&region, &DbscanParams { eps_m: config.dbscan.eps_m, min_samples: 1 }).unwrap().cluster_count == 1
-        });
+        let pieces: Vec<usize> = (0..count)
+            .map(|k| {
+                let region = gel_points(scene.render.depth.r_m(), &map, |i| owner[i] as usize == k + 1);
+                dbscan(&region, &DbscanParams { eps_m: config.dbscan.eps_m, min_samples: 1 }).unwrap().cluster_count
+            })
+            .collect();
+        let one_piece = pieces.iter().all(|&n| n == 1);
         one_piece_scenes += usize::from(one_piece);
         single_elongated += usize::from(count == 1 && ELONGATED.contains(&scene.objects[0].label));
         if p.clusters.len() == count {
@@ -233,7 +241,11 @@ fn rendered_presses_are_counted_located_and_oriented() {
             }
             let centre = truth.iter().fold(Vector3::zeros(), |s, q| s + q.coords.cast::<f64>()) / truth.len() as f64;
             let cluster = &p.clusters[*c];
-            errors_mm.push((cluster.centroid_m.coords - centre).norm() * 1e3);
+            let error_mm = (cluster.centroid_m.coords - centre).norm() * 1e3;
+            errors_mm.push(error_mm);
+            if pieces[k] == 1 {
+                one_piece_errors_mm.push(error_mm);
+            }
 
             if ELONGATED.contains(&scene.objects[k].label) && count == 1 {
                 // The sensor sees the axis in the gel's tangent plane at the contact; a resting
@@ -249,14 +261,15 @@ fn rendered_presses_are_counted_located_and_oriented() {
     }
     errors_mm.sort_by(f64::total_cmp);
     let quantile = |q: f64| errors_mm[((q * (errors_mm.len() - 1) as f64).round() as usize).min(errors_mm.len() - 1)];
-    let within_half_mm = errors_mm.iter().filter(|&&e| e <= 0.5).count() as f64 / errors_mm.len() as f64;
+    let within_half = |errors: &[f64]| errors.iter().filter(|&&e| e <= 0.5).count() as f64 / errors.len().max(1) as f64;
+    let (within_half_mm, one_piece_within_half_mm) = (within_half(&errors_mm), within_half(&one_piece_errors_mm));
     let smooth_axis =
         |labels: &[u8]| axis_errors_deg.iter().filter(|a| labels.contains(&a.0)).map(|a| a.1).fold(0.0, f64::max);
     let (capsule_pin_deg, screw_deg) = (smooth_axis(&[11, 20]), smooth_axis(&[1, 2, 3, 4, 7, 8, 9]));
     eprintln!(
         "{right_count}/{cases} right cluster counts ({rejected} scenes rejected for contacts closer than 2 mm), \
          {right_one_piece}/{one_piece_scenes} where every object's deformed region is one piece; \
-         centroid error over {} objects: median {:.3} mm, p90 {:.3} mm, p99 {:.3} mm, max {:.3} mm, {:.1} % within 0.5 mm; \
+         centroid error over {} objects: median {:.3} mm, p90 {:.3} mm, p99 {:.3} mm, max {:.3} mm, {:.1} % within 0.5 mm ({:.1} % of the {} objects deformed in one piece); \
          long-axis error: capsule and dowel pin max {capsule_pin_deg:.2}°, screws max {screw_deg:.2}° (the {} of {single_elongated} single elongated objects seen as one cluster)",
         errors_mm.len(),
         quantile(0.5),
@@ -264,6 +277,8 @@ fn rendered_presses_are_counted_located_and_oriented() {
         quantile(0.99),
         quantile(1.0),
         100.0 * within_half_mm,
+        100.0 * one_piece_within_half_mm,
+        one_piece_errors_mm.len(),
         axis_errors_deg.len()
     );
     for f in &failures {
@@ -278,6 +293,11 @@ fn rendered_presses_are_counted_located_and_oriented() {
     );
     assert!(quantile(0.5) <= 0.2, "median centroid error {:.3} mm", quantile(0.5));
     assert!(within_half_mm >= MIN_WITHIN_HALF_MM, "{:.1} % of centroids within 0.5 mm", 100.0 * within_half_mm);
+    assert!(
+        one_piece_within_half_mm >= MIN_WITHIN_HALF_MM_ONE_PIECE,
+        "{:.1} % of one-piece centroids within 0.5 mm",
+        100.0 * one_piece_within_half_mm
+    );
     let one_piece_rate = right_one_piece as f64 / one_piece_scenes.max(1) as f64;
     assert!(one_piece_rate >= MIN_RIGHT_COUNT_ONE_PIECE, "{right_one_piece}/{one_piece_scenes} one-piece scenes");
     assert!(cases < 40 || !axis_errors_deg.is_empty());
