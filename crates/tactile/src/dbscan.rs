@@ -25,7 +25,9 @@
 //!   cost one comparison of roots.
 //!
 //! Distances are compared squared in `f64`, `dx² + dy² + dz² ≤ eps²`, the same arithmetic as
-//! scikit-learn's k-d tree, so that ties at exactly eps fall the same way.
+//! scikit-learn's k-d tree, so that ties at exactly eps fall the same way. The core-point test,
+//! most of the time, is also compiled for AVX2 and chosen at run time (`multiversion`); it does
+//! the same f64 arithmetic on four lanes instead of two.
 
 use nalgebra::Point3;
 use serde::{Deserialize, Serialize};
