@@ -82,8 +82,11 @@ fn a_short_run_records_legal_attempts_that_match_the_simulator_and_resumes() {
     let report = std::fs::read_to_string(dir.path().join("report.md")).unwrap();
     assert!(report.contains("| attempts | 2 | 225 | 225 |"), "{report}");
 
-    let resumed = demo(dir.path(), &["--attempts", "3", "--seed", "0", "--resume"]);
+    let resumed = demo(dir.path(), &["--attempts", "3", "--seed", "0", "--resume", "--json"]);
     assert!(resumed.status.success(), "{}", stderr(&resumed));
+    let summary: serde_json::Value = serde_json::from_slice(&resumed.stdout).expect("--json prints the report as JSON");
+    assert_eq!(summary["attempts"], 3);
+    assert!(summary["both"]["confusion"].is_array(), "{summary}");
     let all = records(dir.path());
     assert_eq!(all.iter().map(|r| r.attempt).collect::<Vec<_>>(), vec![0, 1, 2]);
     assert_eq!(&all[..2], &first[..], "resuming keeps the finished records as they were");

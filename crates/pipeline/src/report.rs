@@ -47,8 +47,22 @@ pub struct SettingScore {
     /// Classified attempts whose single held object got its own label.
     pub correct_classifications: usize,
     pub classified: usize,
-    /// `(truth class, predicted label) → count` over classified attempts.
+    /// `(truth class, predicted label) → count` over classified attempts. In JSON a list of
+    /// `{truth, predicted, count}`, since JSON keys are strings.
+    #[serde(serialize_with = "confusion_entries")]
     pub confusion: BTreeMap<(u8, u8), usize>,
+}
+
+/// One cell of a confusion matrix, as the JSON report lists it.
+#[derive(Serialize)]
+struct ConfusionEntry {
+    truth: u8,
+    predicted: u8,
+    count: usize,
+}
+
+fn confusion_entries<S: serde::Serializer>(map: &BTreeMap<(u8, u8), usize>, s: S) -> Result<S::Ok, S::Error> {
+    s.collect_seq(map.iter().map(|(&(truth, predicted), &count)| ConfusionEntry { truth, predicted, count }))
 }
 
 /// Time per state over a run, wall-clock seconds.
@@ -362,5 +376,8 @@ mod tests {
         let md = markdown(&report, "test", &ReportFigures::default());
         assert!(md.contains("| **success, right fingertip only (paper)** | **25.0 %**"), "{md}");
         assert!(md.contains("7 → 5 ×1"), "{md}");
+        let json = serde_json::to_value(&report).expect("the report serialises to JSON");
+        let entry = serde_json::json!({"truth": 7, "predicted": 5, "count": 1});
+        assert!(json["right_only"]["confusion"].as_array().unwrap().contains(&entry), "{json}");
     }
 }
