@@ -9,7 +9,9 @@
 use crate::classifier::{ObjectClassifier, Prediction, TactileView};
 use crate::record::{AttemptRecord, StateVisit};
 use crate::{Outcome, State};
-use nalgebra::{Isometry3, Point3, Vector3};
+use nalgebra::Isometry3;
+use pinch_control::ClosingOutcome;
+pub use pinch_control::TactileClosing;
 use pinch_control::grasp::{ApproachStage, ApproachStep, GraspError};
 use pinch_control::{
     BowlRegion, ContactMeasurement, ControlError, GraspConfig, InHandController, approach_waypoints, plan_grasp,
@@ -82,94 +84,6 @@ pub struct PipelineConfig {
     /// measures the two settings side by side.
     pub use_both_sensors: bool,
     pub bins: BinLayout,
-}
-
-/// Closing under tactile feedback: the fingers close in small steps from `start_separation_m`
-/// and stop once the right fingertip's perception finds a cluster, then squeeze `squeeze_m`
-/// further (never past `closed_posture`). Stopping at the first sensed contact keeps the gels'
-/// overlap — the lens in which anything is pinched — as small as the held object allows,
-/// instead of squeezing a clump to a fixed separation (the XL430s' current limit does the same
-/// on the real gripper, more crudely).
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-#[serde(default, deny_unknown_fields)]
-pub struct TactileClosing {
-    /// Fingertip centre separation the fingers jump to before stepping, metres.
-    pub start_separation_m: f64,
-    /// Separation the fingers close to at most, metres. The two 15.5 mm hemispheres meet at
-    /// 31 mm, and the simulated world has no gel–gel contact, so overlapping them much further
-    /// is not a physical grasp there: at 22 mm (9 mm of overlap), on a pile of #4 screws
-    /// (seed 0, 30 attempts), a screw rode along with the fingertips through five attempts and
-    /// was "sorted" each time without leaving the bowl (at 26 mm this was seen once in 225
-    /// attempts); 1 of the 30 attempts succeeded, against 0 of 30 at 26 mm.
-    pub min_separation_m: f64,
-    pub step_m: f64,
-    /// How much further the fingers close after the first sensed contact, metres. 0: stop
-    /// where the contact was sensed. Measured over 90 attempts of `pinch demo --attempts 30`
-    /// on seeds 0, 1 and 3 each: a 1 mm squeeze rejected 15 attempts as two objects and
-    /// succeeded in 31 (both fingertips), 0 mm rejected 5 and succeeded in 36. Pressing on
-    /// past the first dent pinches the neighbours in the gels' lens too.
-    /// Squeezing 1 mm further only once the object was lifted clear of the pile did not help
-    /// either: on seed 1, 5 of 30 attempts succeeded against 17, and 7 single objects were
-    /// misclassified, against none, since the classifier saw deeper dents than it was trained on.
-    pub squeeze_m: f64,
-    /// Only a cluster whose contact estimate lies within this angle of the gel's apex (+z of
-    /// the fingertip frame, towards the other fingertip) counts as contact; None: any cluster.
-    /// With the fingers pointing down, the descent presses the pile into the gels' undersides,
-    /// 60–90° off the apex, while an object pinched between the fingertips is first touched
-    /// within asin(lens radius / gel radius) ≈ 33° of it (an 8.4 mm lens at 26 mm separation,
-    /// 15.5 mm gels). With None, any cluster stopped the closing: 145 attempts of `pinch demo`
-    /// (seed 0) failed 50 grasps, mostly where the descent had already pressed the right gel;
-    /// with the 45° cone the same seed's first 40 attempts failed 6 grasps instead of 19.
-    /// (Counting a cluster only once it had deepened by 1 mm held clumps of 2–5 screws in 3 of
-    /// 5 attempts.)
-    pub pinch_cone_rad: Option<f64>,
-}
-
-impl TactileClosing {
-    pub fn validate(&self) -> Result<(), String> {
-        let lengths = [
-            ("start_separation_m", self.start_separation_m),
-            ("min_separation_m", self.min_separation_m),
-            ("step_m", self.step_m),
-        ];
-        if let Some((name, v)) = pinch_core::params::first_not_positive(&lengths) {
-            return Err(format!("`{name}` must be a positive length in metres, got {v}"));
-        }
-        if self.min_separation_m > self.start_separation_m {
-            return Err(format!(
-                "`min_separation_m` ({}) must not exceed `start_separation_m` ({})",
-                self.min_separation_m, self.start_separation_m
-            ));
-        }
-        if !(self.squeeze_m.is_finite() && self.squeeze_m >= 0.0) {
-            return Err(format!("`squeeze_m` must be a length ≥ 0 in metres, got {}", self.squeeze_m));
-        }
-        match self.pinch_cone_rad {
-            Some(cone) if !(cone.is_finite() && cone > 0.0) => {
-                Err(format!("`pinch_cone_rad` must be a positive angle in radians, got {cone}"))
-            }
-            _ => Ok(()),
-        }
-    }
-
-    /// Whether a contact at `contact_m` (fingertip frame) is inside the pinch cone.
-    pub fn counts_as_pinch(&self, contact_m: &Point3<f64>) -> bool {
-        let Some(cone) = self.pinch_cone_rad else { return true };
-        // A contact at the hemisphere centre has no direction: never a pinch.
-        contact_m.coords.norm() > 0.0 && contact_m.coords.angle(&Vector3::z()) <= cone
-    }
-}
-
-impl Default for TactileClosing {
-    fn default() -> Self {
-        Self {
-            start_separation_m: 0.040,
-            min_separation_m: 0.026,
-            step_m: 0.001,
-            squeeze_m: 0.0,
-            pinch_cone_rad: Some(45f64.to_radians()),
-        }
-    }
 }
 
 /// The algorithms the states call.
@@ -407,18 +321,29 @@ impl Pipeline {
         let steps = self.approach(scratch)?;
         let grasp_pose = Self::waypoint(&steps, ApproachStage::Grasp, State::Grasp)?;
         self.cell.arm.move_flange_until_contact(&grasp_pose, self.config.contact_stop_force_n).map_err(at)?;
-        let closed_at = match self.config.tactile_closing {
-            Some(closing) => self.close_until_sensed(&closing)?,
+        let closing = self.config.tactile_closing;
+        let mut closed = match closing {
+            Some(closing) => Some(self.close_until_sensed(&closing)?),
             None => {
                 let closed = self.config.closed_posture;
                 self.cell.gripper.set_joint_targets(&closed).map_err(at)?;
-                String::new()
+                None
             }
         };
         self.cell.clock.wait(self.config.grasp.hold_s).map_err(at)?;
         self.move_to_stage(&steps, ApproachStage::Lift, State::Grasp)?;
         self.cell.clock.wait(self.config.sense_wait_s).map_err(at)?;
-        let sensed = self.sense_any()?;
+        let mut sensed = self.sense_any()?;
+        let mut closed_at = closed.as_ref().map_or(String::new(), ClosingOutcome::describe);
+        if let Some(regrip) = closing.zip(closed).and_then(|(c, stopped)| c.regrip(&stopped)).filter(|_| !sensed) {
+            closed = Some(self.close_until_sensed(&regrip)?);
+            self.cell.clock.wait(self.config.sense_wait_s).map_err(at)?;
+            sensed = self.sense_any()?;
+            closed_at += &format!(
+                ", nothing sensed after the lift, closed again{}",
+                closed.map_or(String::new(), |c| c.describe())
+            );
+        }
         scratch.grasp_sensed = Some(sensed);
         scratch.ground_truth = self.cell.ground_truth.as_mut().map(|g| g.held_labels());
         if sensed {
@@ -444,29 +369,18 @@ impl Pipeline {
 
     /// See [`TactileClosing`]. Each right-sensor capture lets the fingers move for one frame.
     /// Contact is a cluster on the right fingertip inside the pinch cone. Returns where the
-    /// closing stopped, for the grasp's exit reason.
-    fn close_until_sensed(&mut self, closing: &TactileClosing) -> Result<String, PipelineError> {
-        let mut separation = closing.start_separation_m;
-        let contact = loop {
-            self.close_to(separation)?;
-            let (_, perception) = self.sense(Fingertip::Right, State::Grasp)?;
-            let sensed = perception.clusters.iter().any(|c| closing.counts_as_pinch(&c.contact_m));
-            if sensed || separation <= closing.min_separation_m {
-                break sensed;
-            }
-            separation = (separation - closing.step_m).max(closing.min_separation_m);
-        };
-        let squeezed = (separation - closing.squeeze_m).max(closing.min_separation_m);
-        tracing::debug!(contact_at_m = separation, squeezed_to_m = squeezed, "tactile closing");
-        self.close_to(squeezed)?;
-        let mm = |m: f64| m * 1e3;
-        Ok(if contact && squeezed == separation {
-            format!(" (pinch contact at {:.1} mm)", mm(separation))
-        } else if contact {
-            format!(" (pinch contact at {:.1} mm, squeezed to {:.1} mm)", mm(separation), mm(squeezed))
-        } else {
-            format!(" (no pinch contact down to {:.1} mm)", mm(squeezed))
-        })
+    /// closing stopped.
+    fn close_until_sensed(&mut self, closing: &TactileClosing) -> Result<ClosingOutcome, PipelineError> {
+        let outcome = closing.close(
+            self,
+            |pipeline, separation| pipeline.close_to(separation),
+            |pipeline| {
+                let (_, perception) = pipeline.sense(Fingertip::Right, State::Grasp)?;
+                Ok(perception.clusters.iter().any(|c| closing.counts_as_pinch(&c.contact_m)))
+            },
+        )?;
+        tracing::debug!(contact_at_m = outcome.sensed_at_m, squeezed_to_m = outcome.closed_to_m, "tactile closing");
+        Ok(outcome)
     }
 
     /// Grasp outcome by sensing (paper §IV-B): does perception find a cluster on either

@@ -393,6 +393,41 @@ fn the_default_closing_stops_where_it_senses_the_pinch() {
 }
 
 #[test]
+fn a_pinch_sensed_while_closing_but_not_after_the_lift_is_closed_on_again() {
+    let pinched = Touch::Dent { offset_rad: 20f64.to_radians() };
+    let nothing = Touch::Nothing;
+    let script = || Script {
+        camera: vec![true],
+        right: vec![nothing, pinched, nothing, nothing, pinched, CENTRED],
+        labels: vec![5],
+        fail_on_move: None,
+    };
+    let log = Log::default();
+    let mut p = pipeline(script(), &log);
+    p.config.tactile_closing = Some(TactileClosing::default());
+    let (record, _) = p.run_attempt(0, Start::Initial);
+    assert_eq!(record.outcome, Outcome::Sorted { label: 5 });
+    assert_closing_targets(&log, &[0.040, 0.039, 0.039], "pinch at 39 mm");
+    let model = GripperModel::pinch().unwrap();
+    let q2 = |s: f64| format!("gripper targets q2={:.6}", model.facing_posture(s).unwrap()[1]);
+    let entries = log.lock().unwrap().clone();
+    let closing = entries.iter().position(|e| *e == q2(0.040)).unwrap();
+    let lifted = closing + entries[closing..].iter().position(|e| e.starts_with("move")).unwrap();
+    assert_eq!(
+        entries[lifted + 1..lifted + 4],
+        [q2(0.038), q2(0.037), q2(0.037)],
+        "nothing after the lift: closed again from 38 mm to a pinch at 37 mm"
+    );
+    let grasp = grasp_visit(&record);
+    assert!(grasp.exit_reason.contains("closed again (pinch contact at 37.0 mm)"), "{}", grasp.exit_reason);
+
+    let mut p = pipeline(script(), &Log::default());
+    p.config.tactile_closing = Some(TactileClosing { regrip_after_lift: false, ..TactileClosing::default() });
+    let (record, _) = p.run_attempt(0, Start::Initial);
+    assert_eq!(record.outcome, Outcome::GraspFailed, "without the regrip the light hold is a failed grasp");
+}
+
+#[test]
 fn control_rides_out_frames_without_a_contact_up_to_its_limit() {
     let off_centre = Touch::Dent { offset_rad: 0.35 };
     let script = || Script {

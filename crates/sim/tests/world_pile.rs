@@ -61,7 +61,11 @@ fn same_seed_same_attempt() {
         let config = AttemptConfig { run_inhand: false, ..AttemptConfig::default() };
         let tools = AttemptTools::new(&w, &config).unwrap();
         let o = run_attempt(&mut w, &tools, &config, 0, None).unwrap();
-        (o.plan.map(|p| p.p_mean_w), o.sensed_held, o.clusters_right, o.clusters_left, o.truth_labels, o.physics_steps)
+        // The default attempt closes by touch, as the pipeline does, between 40 and 26 mm.
+        let closing = o.closing.expect("the default attempt closes by touch");
+        assert!((0.026..=0.040).contains(&closing.closed_to_m), "{closing:?}");
+        let summary = (o.sensed_held, o.clusters_right, o.clusters_left, o.truth_labels, o.physics_steps);
+        (o.plan.map(|p| p.p_mean_w), closing, summary)
     };
     assert_eq!(outcome(5), outcome(5));
 }

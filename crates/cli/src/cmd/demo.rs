@@ -183,7 +183,8 @@ fn closing(args: &Args, config: &DemoConfig) -> Option<TactileClosing> {
 fn closing_name(closing: Option<&TactileClosing>) -> String {
     let Some(closing) = closing else { return "position".into() };
     let cone = closing.pinch_cone_rad.map_or(String::new(), |c| format!("-cone{:.0}", c.to_degrees()));
-    format!("tactile{cone}-squeeze{:.1}mm", closing.squeeze_m * 1e3)
+    let regrip = if closing.regrip_after_lift { "-regrip" } else { "" };
+    format!("tactile{cone}-squeeze{:.1}mm{regrip}", closing.squeeze_m * 1e3)
 }
 
 fn pipeline_config(world: &SimWorld, args: &Args, config: &DemoConfig) -> anyhow::Result<PipelineConfig> {

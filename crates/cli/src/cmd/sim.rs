@@ -3,6 +3,7 @@
 
 use anyhow::Context;
 use nalgebra::{Isometry3, Translation3, UnitQuaternion};
+use pinch_pipeline::TactileClosing;
 use pinch_sim::world::{
     AttemptConfig, AttemptOutcome, AttemptTools, PileSpec, SettleReport, SimWorld, WorldConfig, run_attempt,
 };
@@ -45,9 +46,13 @@ struct GraspArgs {
     /// The descent into the pile stops once the gels push with this force, newtons.
     #[arg(long)]
     contact_stop_n: Option<f64>,
-    /// Fingertip centre separation the gripper closes to, millimetres.
+    /// Fingertip centre separation the gripper closes to at most, millimetres (default 26).
     #[arg(long)]
     close_separation_mm: Option<f64>,
+    /// Close straight to --close-separation-mm instead of closing by touch (the pipeline's
+    /// tactile closing, the default: stop where the right fingertip first senses a pinch).
+    #[arg(long)]
+    position_closing: bool,
     /// How far below the pile's highest point the tool point aims, millimetres.
     #[arg(long)]
     grasp_depth_mm: Option<f64>,
@@ -82,6 +87,8 @@ struct Report {
     pile: String,
     settle: Option<SettleReport>,
     settle_wall_s: f64,
+    /// How the fingers closed: by touch or to a fixed separation.
+    closing: String,
     attempts: usize,
     /// Sensed successes: perception found a cluster after the lift (the paper's criterion).
     sensed_successes: usize,
@@ -146,6 +153,13 @@ fn grasp(args: GraspArgs) -> anyhow::Result<()> {
         anyhow::ensure!(mm.is_finite() && mm > 0.0, "--close-separation-mm: expected a positive distance, got {mm}");
         attempt.close_separation_m = mm * 1e-3;
     }
+    attempt.closing = if args.position_closing {
+        None
+    } else {
+        let closing = TactileClosing { min_separation_m: attempt.close_separation_m, ..TactileClosing::default() };
+        closing.validate().map_err(|e| anyhow::anyhow!("--close-separation-mm: {e}"))?;
+        Some(closing)
+    };
     if let Some(mm) = args.grasp_depth_mm {
         anyhow::ensure!(mm.is_finite(), "--grasp-depth-mm: expected a number, got {mm}");
         attempt.grasp.grasp_depth_m = mm * 1e-3;
@@ -164,8 +178,9 @@ fn grasp(args: GraspArgs) -> anyhow::Result<()> {
         let outcome = run_attempt(&mut world, &tools, &attempt, i, args.record.as_deref())?;
         if !args.json {
             eprintln!(
-                "attempt {i:>4}: {} (clusters {}+{}), truth {:?}{}, {:.2} s",
+                "attempt {i:>4}: {}{} (clusters {}+{}), truth {:?}{}, {:.2} s",
                 if outcome.sensed_held { "held" } else { "empty" },
+                outcome.closing.map_or(String::new(), |c| c.describe()),
                 outcome.clusters_right,
                 outcome.clusters_left,
                 outcome.truth_labels,
@@ -179,7 +194,16 @@ fn grasp(args: GraspArgs) -> anyhow::Result<()> {
         }
         outcomes.push(outcome);
     }
-    let report = summarise(&world, &pile, settle_wall_s, outcomes);
+    let mut report = summarise(&world, &pile, settle_wall_s, outcomes);
+    report.closing = match &attempt.closing {
+        Some(c) => format!(
+            "by touch from {:.1} to at most {:.1} mm in {:.1} mm steps",
+            c.start_separation_m * 1e3,
+            c.min_separation_m * 1e3,
+            c.step_m * 1e3
+        ),
+        None => format!("to {:.1} mm", attempt.close_separation_m * 1e3),
+    };
     if args.json {
         println!("{}", serde_json::to_string_pretty(&report)?);
     } else {
@@ -211,6 +235,7 @@ fn summarise(world: &SimWorld, pile: &PileSpec, settle_wall_s: f64, outcomes: Ve
     let mut walls: Vec<f64> = outcomes.iter().map(|o| o.wall_time_s).collect();
     walls.sort_by(f64::total_cmp);
     Report {
+        closing: String::new(),
         seed: world.config().seed,
         pile: pile.to_string(),
         settle: world.settle_report(),
@@ -235,7 +260,7 @@ fn summarise(world: &SimWorld, pile: &PileSpec, settle_wall_s: f64, outcomes: Ve
 }
 
 fn print_report(r: &Report) {
-    println!("pile {} (seed {}), settled in {:.1} s", r.pile, r.seed, r.settle_wall_s);
+    println!("pile {} (seed {}), settled in {:.1} s; closing {}", r.pile, r.seed, r.settle_wall_s, r.closing);
     if let Some(s) = &r.settle {
         println!(
             "  {} dropped, {} fell out of the bowl, pile top {:.1} mm",

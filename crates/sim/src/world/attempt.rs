@@ -1,7 +1,8 @@
 //! One grasp attempt in the simulated cell, the paper's way (§III-C, §III-D): look at the pile
-//! with the wrist camera, choose the grasp ([`pinch_control::grasp`]), approach, close, wait,
-//! lift; decide from the fingertip sensors whether something is held (perception finds a
-//! cluster); then centre it with the in-hand controller on the simulated right sensor.
+//! with the wrist camera, choose the grasp ([`pinch_control::grasp`]), approach, close (by touch,
+//! as the pipeline does: [`TactileClosing`]; or to a fixed separation), wait, lift; decide from
+//! the fingertip sensors whether something is held (perception finds a cluster); then centre it
+//! with the in-hand controller on the simulated right sensor.
 //!
 //! The simulator's ground truth — which objects are pressed into either gel after the lift — is
 //! recorded beside the sensed outcome for scoring only; nothing in the attempt reads it except
@@ -13,6 +14,7 @@
 
 use super::{SimWorld, WorldError, record};
 use crate::tactile::{RenderOptions, TactileRender};
+use pinch_control::closing::{ClosingOutcome, TactileClosing};
 use pinch_control::grasp::{
     ApproachStage, ApproachStep, BowlRegion, GraspConfig, GraspPlan, approach_waypoints, plan_grasp,
 };
@@ -28,8 +30,12 @@ pub struct AttemptConfig {
     pub grasp: GraspConfig,
     /// Fingertip centre separation of the open gripper, metres.
     pub open_separation_m: f64,
-    /// Fingertip centre separation the gripper closes to, metres: 26 mm squeezes a 3 mm object
-    /// 4 mm into each gel, while two empty gels meet with 2.5 mm each, below perception's 3 mm.
+    /// Closing by touch, as the pipeline's `grasp` state closes ([`TactileClosing`]); `None`:
+    /// close straight to `close_separation_m`.
+    pub closing: Option<TactileClosing>,
+    /// Fingertip centre separation the gripper closes to without `closing`, metres: 26 mm
+    /// squeezes a 3 mm object 4 mm into each gel, while two empty gels meet with 2.5 mm each,
+    /// below perception's 3 mm.
     pub close_separation_m: f64,
     /// The advance towards the pile stops early once the gels push on the pile with this total
     /// force, newtons: the arm's contact reflex (Franka's default contact thresholds are a few
@@ -53,6 +59,7 @@ impl Default for AttemptConfig {
         Self {
             grasp: GraspConfig::default(),
             open_separation_m: 0.045,
+            closing: Some(TactileClosing::default()),
             close_separation_m: 0.026,
             contact_stop_force_n: 8.0,
             sense_wait_s: 0.3,
@@ -89,6 +96,11 @@ pub struct AttemptOutcome {
     pub clusters_left: usize,
     /// The sensed outcome: something is held.
     pub sensed_held: bool,
+    /// Where the closing by touch stopped (None: closed to a fixed separation).
+    pub closing: Option<ClosingOutcome>,
+    /// Where the regrip stopped, when nothing was sensed after the lift
+    /// ([`TactileClosing::regrip_after_lift`]).
+    pub regrip: Option<ClosingOutcome>,
     /// Ground truth: labels of the objects pressed into either gel after the lift.
     pub truth_labels: Vec<u8>,
     pub inhand: Option<InHandOutcome>,
@@ -150,6 +162,47 @@ fn set_fingers(world: &mut SimWorld, separation_m: f64, config: &AttemptConfig) 
     } else {
         Err("the fingers did not reach their targets".into())
     }
+}
+
+/// Closes the fingers until the simulated right fingertip senses a pinch ([`TactileClosing`]).
+fn close_by_touch(
+    world: &mut SimWorld,
+    tools: &AttemptTools,
+    closing: &TactileClosing,
+    config: &AttemptConfig,
+    index: usize,
+) -> Result<ClosingOutcome, WorldError> {
+    closing.close(
+        world,
+        |world, separation| {
+            set_fingers(world, separation, config).map_err(|e| WorldError::Config(format!("attempt {index}: {e}")))
+        },
+        |world| {
+            let render = world.render_fingertip(0, &config.render)?;
+            let perception = tools
+                .perceiver
+                .perceive_depth(&render.depth)
+                .map_err(|e| WorldError::Config(format!("perception: {e}")))?;
+            Ok(perception.clusters.iter().any(|c| closing.counts_as_pinch(&c.contact_m)))
+        },
+    )
+}
+
+/// Lets the lifted grasp settle, then reads both fingertips: the sensed outcome (a cluster on
+/// either) goes into `outcome`, the frames are returned for the record.
+fn sense_after_lift(
+    world: &mut SimWorld,
+    tools: &AttemptTools,
+    config: &AttemptConfig,
+    outcome: &mut AttemptOutcome,
+) -> Result<(TactileRender, TactileRender), WorldError> {
+    wait(world, config.sense_wait_s, config);
+    let right = world.render_fingertip(0, &config.render)?;
+    let left = world.render_fingertip(1, &config.render)?;
+    outcome.clusters_right = cluster_count(tools, &right)?;
+    outcome.clusters_left = cluster_count(tools, &left)?;
+    outcome.sensed_held = outcome.clusters_right + outcome.clusters_left > 0;
+    Ok((right, left))
 }
 
 /// Waits `seconds`, stepping until the world is quiescent (module docs).
@@ -230,6 +283,8 @@ pub fn run_attempt(
         clusters_right: 0,
         clusters_left: 0,
         sensed_held: false,
+        closing: None,
+        regrip: None,
         truth_labels: Vec::new(),
         inhand: None,
         sim_time_s: 0.0,
@@ -262,18 +317,19 @@ pub fn run_attempt(
                     ApproachStep::MoveFlange { target_w_flange, .. } => {
                         move_flange(world, &target_w_flange, config).map_err(failed)?
                     }
-                    ApproachStep::CloseGripper => {
-                        set_fingers(world, config.close_separation_m, config).map_err(failed)?
-                    }
+                    ApproachStep::CloseGripper => match &config.closing {
+                        Some(closing) => outcome.closing = Some(close_by_touch(world, tools, closing, config, index)?),
+                        None => set_fingers(world, config.close_separation_m, config).map_err(failed)?,
+                    },
                     ApproachStep::Wait { seconds } => wait(world, seconds, config),
                 }
             }
-            wait(world, config.sense_wait_s, config);
-            let right = world.render_fingertip(0, &config.render)?;
-            let left = world.render_fingertip(1, &config.render)?;
-            outcome.clusters_right = cluster_count(tools, &right)?;
-            outcome.clusters_left = cluster_count(tools, &left)?;
-            outcome.sensed_held = outcome.clusters_right + outcome.clusters_left > 0;
+            let (mut right, mut left) = sense_after_lift(world, tools, config, &mut outcome)?;
+            let regrip = config.closing.zip(outcome.closing).and_then(|(c, stopped)| c.regrip(&stopped));
+            if let Some(regrip) = regrip.filter(|_| !outcome.sensed_held) {
+                outcome.regrip = Some(close_by_touch(world, tools, &regrip, config, index)?);
+                (right, left) = sense_after_lift(world, tools, config, &mut outcome)?;
+            }
             let held = world.objects_between_fingertips();
             outcome.truth_labels = held.iter().map(|&i| world.objects()[i].label).collect();
             tactile = Some((right, left));

@@ -1,0 +1,245 @@
+//! Closing the fingers under tactile feedback, the grasp's `close` step (paper §III-C) done by
+//! touch: the fingers close in steps until the right fingertip senses a pinch, instead of
+//! closing to a fixed separation. The same [`TactileClosing`] drives the pipeline's `grasp`
+//! state on any gripper and the simulated attempts of `pinch sim grasp`; the caller supplies
+//! how to close to a separation and whether a pinch is sensed, so this module talks to no
+//! device.
+
+use nalgebra::{Point3, Vector3};
+use pinch_core::params::first_not_positive;
+use serde::{Deserialize, Serialize};
+
+/// Closing under tactile feedback: the fingers close in small steps from `start_separation_m`
+/// and stop once the right fingertip's perception finds a cluster, then squeeze `squeeze_m`
+/// further (never past `closed_posture`). Stopping at the first sensed contact keeps the gels'
+/// overlap — the lens in which anything is pinched — as small as the held object allows,
+/// instead of squeezing a clump to a fixed separation (the XL430s' current limit does the same
+/// on the real gripper, more crudely).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct TactileClosing {
+    /// Fingertip centre separation the fingers jump to before stepping, metres.
+    pub start_separation_m: f64,
+    /// Separation the fingers close to at most, metres. The two 15.5 mm hemispheres meet at
+    /// 31 mm, and the simulated world has no gel–gel contact, so overlapping them much further
+    /// is not a physical grasp there: at 22 mm (9 mm of overlap), on a pile of #4 screws
+    /// (seed 0, 30 attempts), a screw rode along with the fingertips through five attempts and
+    /// was "sorted" each time without leaving the bowl (at 26 mm this was seen once in 225
+    /// attempts); 1 of the 30 attempts succeeded, against 0 of 30 at 26 mm.
+    pub min_separation_m: f64,
+    pub step_m: f64,
+    /// How much further the fingers close after the first sensed contact, metres. 0: stop
+    /// where the contact was sensed. Measured over 90 attempts of `pinch demo --attempts 30`
+    /// on seeds 0, 1 and 3 each: a 1 mm squeeze rejected 15 attempts as two objects and
+    /// succeeded in 31 (both fingertips), 0 mm rejected 5 and succeeded in 36. Pressing on
+    /// past the first dent pinches the neighbours in the gels' lens too.
+    /// Squeezing 1 mm further only once the object was lifted clear of the pile did not help
+    /// either: on seed 1, 5 of 30 attempts succeeded against 17, and 7 single objects were
+    /// misclassified, against none, since the classifier saw deeper dents than it was trained on.
+    pub squeeze_m: f64,
+    /// Only a cluster whose contact estimate lies within this angle of the gel's apex (+z of
+    /// the fingertip frame, towards the other fingertip) counts as contact; None: any cluster.
+    /// With the fingers pointing down, the descent presses the pile into the gels' undersides,
+    /// 60–90° off the apex, while an object pinched between the fingertips is first touched
+    /// within asin(lens radius / gel radius) ≈ 33° of it (an 8.4 mm lens at 26 mm separation,
+    /// 15.5 mm gels). With None, any cluster stopped the closing: 145 attempts of `pinch demo`
+    /// (seed 0) failed 50 grasps, mostly where the descent had already pressed the right gel;
+    /// with the 45° cone the same seed's first 40 attempts failed 6 grasps instead of 19.
+    /// (Counting a cluster only once it had deepened by 1 mm held clumps of 2–5 screws in 3 of
+    /// 5 attempts.)
+    pub pinch_cone_rad: Option<f64>,
+    /// When nothing is sensed after the lift although the closing had stopped at a sensed
+    /// pinch, close by touch again from there: an object lifted lightly held relaxes below
+    /// perception's 3 mm and would count as a failed grasp, then fall back into the bowl when
+    /// the fingers open. Closing again only in that case leaves every other grasp as it was.
+    pub regrip_after_lift: bool,
+}
+
+impl TactileClosing {
+    pub fn validate(&self) -> Result<(), String> {
+        let lengths = [
+            ("start_separation_m", self.start_separation_m),
+            ("min_separation_m", self.min_separation_m),
+            ("step_m", self.step_m),
+        ];
+        if let Some((name, v)) = first_not_positive(&lengths) {
+            return Err(format!("`{name}` must be a positive length in metres, got {v}"));
+        }
+        if self.min_separation_m > self.start_separation_m {
+            return Err(format!(
+                "`min_separation_m` ({}) must not exceed `start_separation_m` ({})",
+                self.min_separation_m, self.start_separation_m
+            ));
+        }
+        if !(self.squeeze_m.is_finite() && self.squeeze_m >= 0.0) {
+            return Err(format!("`squeeze_m` must be a length ≥ 0 in metres, got {}", self.squeeze_m));
+        }
+        match self.pinch_cone_rad {
+            Some(cone) if !(cone.is_finite() && cone > 0.0) => {
+                Err(format!("`pinch_cone_rad` must be a positive angle in radians, got {cone}"))
+            }
+            _ => Ok(()),
+        }
+    }
+
+    /// Whether a contact at `contact_m` (fingertip frame) is inside the pinch cone.
+    pub fn counts_as_pinch(&self, contact_m: &Point3<f64>) -> bool {
+        let Some(cone) = self.pinch_cone_rad else { return true };
+        // A contact at the hemisphere centre has no direction: never a pinch.
+        contact_m.coords.norm() > 0.0 && contact_m.coords.angle(&Vector3::z()) <= cone
+    }
+}
+
+impl Default for TactileClosing {
+    fn default() -> Self {
+        Self {
+            start_separation_m: 0.040,
+            min_separation_m: 0.026,
+            step_m: 0.001,
+            squeeze_m: 0.0,
+            pinch_cone_rad: Some(45f64.to_radians()),
+            regrip_after_lift: true,
+        }
+    }
+}
+
+/// Where a [`TactileClosing`] stopped.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct ClosingOutcome {
+    /// A pinch was sensed before `min_separation_m` was reached.
+    pub contact: bool,
+    /// Separation at which the pinch was sensed (or the closing gave up), metres.
+    pub sensed_at_m: f64,
+    /// Separation the fingers were left at, after the squeeze, metres.
+    pub closed_to_m: f64,
+}
+
+impl ClosingOutcome {
+    /// A few words for a log or a state's exit reason, with a leading space.
+    pub fn describe(&self) -> String {
+        let mm = |m: f64| m * 1e3;
+        if self.contact && self.closed_to_m == self.sensed_at_m {
+            format!(" (pinch contact at {:.1} mm)", mm(self.sensed_at_m))
+        } else if self.contact {
+            format!(" (pinch contact at {:.1} mm, squeezed to {:.1} mm)", mm(self.sensed_at_m), mm(self.closed_to_m))
+        } else {
+            format!(" (no pinch contact down to {:.1} mm)", mm(self.closed_to_m))
+        }
+    }
+}
+
+impl TactileClosing {
+    /// The closing that goes on one step inside where `stopped` left the fingers, for a
+    /// regrip ([`Self::regrip_after_lift`]); None when it is off, or when the first closing
+    /// sensed nothing or already reached `min_separation_m`.
+    pub fn regrip(&self, stopped: &ClosingOutcome) -> Option<TactileClosing> {
+        let start = stopped.closed_to_m - self.step_m;
+        (self.regrip_after_lift && stopped.contact && start >= self.min_separation_m)
+            .then_some(TactileClosing { start_separation_m: start, ..*self })
+    }
+
+    /// Runs the closing on `cell` (whatever owns the gripper and the right sensor):
+    /// `close_to(cell, separation)` moves the fingers (and lets them settle, or move for one
+    /// sensor frame), `pinch_sensed(cell)` reads the right fingertip (typically: perception
+    /// finds a cluster whose contact estimate [`Self::counts_as_pinch`]).
+    pub fn close<C, E>(
+        &self,
+        cell: &mut C,
+        mut close_to: impl FnMut(&mut C, f64) -> Result<(), E>,
+        mut pinch_sensed: impl FnMut(&mut C) -> Result<bool, E>,
+    ) -> Result<ClosingOutcome, E> {
+        let mut separation = self.start_separation_m;
+        let contact = loop {
+            close_to(cell, separation)?;
+            let sensed = pinch_sensed(cell)?;
+            if sensed || separation <= self.min_separation_m {
+                break sensed;
+            }
+            separation = (separation - self.step_m).max(self.min_separation_m);
+        };
+        let squeezed = (separation - self.squeeze_m).max(self.min_separation_m);
+        close_to(cell, squeezed)?;
+        Ok(ClosingOutcome { contact, sensed_at_m: separation, closed_to_m: squeezed })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A scripted right fingertip that senses a pinch once the fingers are at or inside
+    /// `contact_at_m`; records every commanded separation.
+    fn run(closing: &TactileClosing, contact_at_m: f64) -> (ClosingOutcome, Vec<f64>) {
+        let mut commanded: Vec<f64> = Vec::new();
+        let outcome = closing
+            .close(
+                &mut commanded,
+                |commanded, s| {
+                    commanded.push(s);
+                    Ok::<_, ()>(())
+                },
+                |commanded| Ok(*commanded.last().unwrap() <= contact_at_m + 1e-12),
+            )
+            .unwrap();
+        (outcome, commanded)
+    }
+
+    #[test]
+    fn stops_at_the_first_sensed_pinch_and_squeezes_no_further_by_default() {
+        let closing = TactileClosing::default();
+        let (outcome, commanded) = run(&closing, 0.0305);
+        assert!(outcome.contact);
+        assert!((outcome.sensed_at_m - 0.030).abs() < 1e-9, "{outcome:?}");
+        assert_eq!(outcome.closed_to_m, outcome.sensed_at_m);
+        assert_eq!(commanded.len(), 12, "40 → 30 mm in 1 mm steps, then the squeeze: {commanded:?}");
+        assert_eq!(outcome.describe(), " (pinch contact at 30.0 mm)");
+    }
+
+    #[test]
+    fn squeezes_but_never_past_the_minimum_and_reports_no_contact() {
+        let closing = TactileClosing { squeeze_m: 0.002, ..TactileClosing::default() };
+        let (squeezed, _) = run(&closing, 0.0271);
+        assert!((squeezed.sensed_at_m - 0.027).abs() < 1e-9 && squeezed.closed_to_m == closing.min_separation_m);
+        let (nothing, commanded) = run(&closing, 0.0);
+        assert!(!nothing.contact && nothing.closed_to_m == closing.min_separation_m);
+        assert!(commanded.iter().all(|&s| s >= closing.min_separation_m));
+        assert_eq!(nothing.describe(), " (no pinch contact down to 26.0 mm)");
+    }
+
+    #[test]
+    fn a_regrip_goes_on_from_where_the_closing_stopped() {
+        let closing = TactileClosing::default();
+        let (first, _) = run(&closing, 0.0305);
+        let regrip = closing.regrip(&first).expect("stopped at a pinch above the minimum");
+        assert!((regrip.start_separation_m - 0.029).abs() < 1e-9);
+        let (second, commanded) = run(&regrip, 0.0275);
+        assert!(second.contact && (second.sensed_at_m - 0.027).abs() < 1e-9);
+        assert!(commanded.iter().all(|&s| s < first.closed_to_m));
+        let (nothing, _) = run(&closing, 0.0);
+        assert_eq!(closing.regrip(&nothing), None, "nothing sensed: no regrip");
+        assert_eq!(TactileClosing { regrip_after_lift: false, ..closing }.regrip(&first), None);
+    }
+
+    #[test]
+    fn a_device_error_stops_the_closing() {
+        let result = TactileClosing::default().close(
+            &mut 0,
+            |calls, _| {
+                *calls += 1;
+                if *calls == 3 { Err("servo overload") } else { Ok(()) }
+            },
+            |_| Ok(false),
+        );
+        assert_eq!(result, Err("servo overload"));
+    }
+
+    #[test]
+    fn the_pinch_cone_admits_contacts_near_the_apex_only() {
+        let closing = TactileClosing::default();
+        assert!(closing.counts_as_pinch(&Point3::new(0.0, 0.005, 0.014)));
+        assert!(!closing.counts_as_pinch(&Point3::new(0.0, 0.014, 0.005)));
+        assert!(!closing.counts_as_pinch(&Point3::origin()));
+        assert!(TactileClosing { pinch_cone_rad: None, ..closing }.counts_as_pinch(&Point3::new(0.0, 0.015, 0.0)));
+        assert!(TactileClosing { step_m: 0.0, ..closing }.validate().is_err());
+    }
+}
