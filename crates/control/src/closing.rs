@@ -52,6 +52,12 @@ pub struct TactileClosing {
     /// pinch, close by touch again from there: an object lifted lightly held relaxes below
     /// perception's 3 mm and would count as a failed grasp, then fall back into the bowl when
     /// the fingers open. Closing again only in that case leaves every other grasp as it was.
+    /// (The opposite move, opening the fingers in 0.5 mm steps by up to 3 mm while a fingertip
+    /// sensed two or more clusters after the lift, to let the extra objects fall, did not
+    /// singulate: on `pinch sim grasp --attempts 30 --seed 0` all 8 grasps it opened still held
+    /// two to five objects by the ground truth, their dents only fell below perception's 3 mm,
+    /// and disagreements rose from 1 to 5; `pinch demo --attempts 30` on seed 0 succeeded in
+    /// 23.3 % instead of 40.0 %.)
     pub regrip_after_lift: bool,
 }
 
