@@ -3,7 +3,7 @@
 
 use anyhow::Context;
 use nalgebra::{Isometry3, Translation3, UnitQuaternion};
-use pinch_pipeline::TactileClosing;
+use pinch_control::TactileClosing;
 use pinch_sim::world::{
     AttemptConfig, AttemptOutcome, AttemptTools, PileSpec, SettleReport, SimWorld, WorldConfig, run_attempt,
 };
@@ -180,7 +180,8 @@ fn grasp(args: GraspArgs) -> anyhow::Result<()> {
             eprintln!(
                 "attempt {i:>4}: {}{} (clusters {}+{}), truth {:?}{}, {:.2} s",
                 if outcome.sensed_held { "held" } else { "empty" },
-                outcome.closing.map_or(String::new(), |c| c.describe()),
+                outcome.closing.map_or(String::new(), |c| c.describe())
+                    + &outcome.regrip.map_or(String::new(), |c| format!(", closed again{}", c.describe())),
                 outcome.clusters_right,
                 outcome.clusters_left,
                 outcome.truth_labels,
@@ -197,10 +198,11 @@ fn grasp(args: GraspArgs) -> anyhow::Result<()> {
     let mut report = summarise(&world, &pile, settle_wall_s, outcomes);
     report.closing = match &attempt.closing {
         Some(c) => format!(
-            "by touch from {:.1} to at most {:.1} mm in {:.1} mm steps",
+            "by touch from {:.1} to at most {:.1} mm in {:.1} mm steps{}",
             c.start_separation_m * 1e3,
             c.min_separation_m * 1e3,
-            c.step_m * 1e3
+            c.step_m * 1e3,
+            if c.regrip_after_lift { ", again when nothing is sensed after the lift" } else { "" }
         ),
         None => format!("to {:.1} mm", attempt.close_separation_m * 1e3),
     };
