@@ -498,29 +498,12 @@ impl Candidates {
     /// common and `amount` is small, uniform draws over all point indices, rejecting the deformed,
     /// invalid and repeated ones, give that directly; otherwise uniform ranks are mapped to points.
     fn sample_undeformed(&self, rng: &mut ChaCha8Rng, amount: usize) -> Vec<u32> {
-        use rand::Rng;
         let u = self.undeformed_count;
         if amount * 4 > u || u * 8 < self.len {
             let ranks = distinct_sorted(rng, u, amount);
             return self.undeformed_at_ranks(&ranks);
         }
-        // Branch-free acceptance: whether a draw is fresh is a coin toss the predictor cannot
-        // learn. Marking a deformed point as taken is harmless, since only undeformed ones count.
-        let mut taken = vec![0u64; self.undeformed_masks.len()];
-        let mut picked = vec![0u32; amount + 1];
-        let mut count = 0;
-        while count < amount {
-            let i = rng.random_range(0..self.len);
-            let (word, bit) = (i / 64, 1u64 << (i % 64));
-            let fresh = self.undeformed_masks[word] & !taken[word] & bit != 0;
-            taken[word] |= bit;
-            picked[count] = i as u32;
-            count += usize::from(fresh);
-        }
-        picked.truncate(amount);
-        // Radix sort: a comparison sort of scattered picks mispredicts at almost every step.
-        radsort::sort(&mut picked);
-        picked
+        distinct_by_rejection(rng, self.len, amount, |word| self.undeformed_masks[word])
     }
 
     /// The point indices of the undeformed points with the given ascending ranks.
@@ -544,35 +527,41 @@ impl Candidates {
 /// `amount` distinct uniform integers below `length`, ascending: rejection of repeats in a bit
 /// set, exact and cheap while `amount` is well below `length`; a partial shuffle otherwise.
 fn distinct_sorted(rng: &mut ChaCha8Rng, length: usize, amount: usize) -> Vec<u32> {
-    use rand::Rng;
     if amount * 4 > length {
         let mut picked: Vec<u32> =
             rand::seq::index::sample(rng, length, amount).into_iter().map(|i| i as u32).collect();
         picked.sort_unstable();
         return picked;
     }
+    distinct_by_rejection(rng, length, amount, |_| !0)
+}
+
+/// `amount` distinct uniform draws below `length` whose bit is set in `eligible(word)` (64
+/// indices a word), ascending: draws are rejected when ineligible or repeated. The acceptance is
+/// branch-free, since whether a draw is fresh is a coin toss the predictor cannot learn.
+fn distinct_by_rejection(
+    rng: &mut ChaCha8Rng,
+    length: usize,
+    amount: usize,
+    eligible: impl Fn(usize) -> u64,
+) -> Vec<u32> {
+    use rand::Rng;
     let mut taken = vec![0u64; length.div_ceil(64)];
+    let mut picked = vec![0u32; amount + 1];
     let mut count = 0;
     while count < amount {
         let i = rng.random_range(0..length);
         let (word, bit) = (i / 64, 1u64 << (i % 64));
-        count += usize::from(taken[word] & bit == 0);
+        let fresh = eligible(word) & !taken[word] & bit != 0;
+        // An ineligible draw is marked taken too: harmless, it is rejected either way.
         taken[word] |= bit;
+        picked[count] = i as u32;
+        count += usize::from(fresh);
     }
-    set_bits(&taken)
-}
-
-/// The indices of the set bits of a bit set, ascending.
-fn set_bits(words: &[u64]) -> Vec<u32> {
-    let mut out = Vec::with_capacity(words.iter().map(|w| w.count_ones() as usize).sum());
-    for (w, &word) in words.iter().enumerate() {
-        let mut bits = word;
-        while bits != 0 {
-            out.push((w * 64) as u32 + bits.trailing_zeros());
-            bits &= bits - 1;
-        }
-    }
-    out
+    picked.truncate(amount);
+    // Radix sort: a comparison sort of scattered picks mispredicts at almost every step.
+    radsort::sort(&mut picked);
+    picked
 }
 
 fn merge_sorted(a: &[u32], b: &[u32]) -> Vec<u32> {
