@@ -106,3 +106,33 @@ fn train_eval_and_classify_from_the_command_line() {
     let bad = pinch(&["train", "--data", s(&data), "--out", s(&model), "--config", "fast"]);
     assert!(!bad.status.success() && text(&bad.stderr).contains("fast"), "{}", text(&bad.stderr));
 }
+
+#[test]
+fn bench_classifier_times_the_network_on_the_asked_threads() {
+    let out = pinch(&[
+        "bench",
+        "classifier",
+        "--threads",
+        "2",
+        "--input-px",
+        "32",
+        "--iterations",
+        "2",
+        "--train-steps",
+        "1",
+        "--json",
+    ]);
+    assert!(out.status.success(), "{}", text(&out.stderr));
+    let report: serde_json::Value = serde_json::from_slice(&out.stdout).expect("JSON on stdout");
+    assert_eq!(report["pool_threads"], 2, "{report}");
+    assert_eq!(report["run"]["input_px"], 32, "{report}");
+    for key in ["inference_batch_1", "inference_batch_8", "adam_step_batch_8"] {
+        let median = report[key]["median_us"].as_f64().unwrap_or(0.0);
+        assert!(median > 0.0 && report[key]["p95_us"].as_f64().unwrap() >= median, "{key}: {report}");
+    }
+
+    let bad = pinch(&["bench", "classifier", "--input-px", "16"]);
+    assert!(!bad.status.success() && text(&bad.stderr).contains("--input-px"), "{}", text(&bad.stderr));
+    let bad = pinch(&["bench", "classifier", "--threads", "0"]);
+    assert!(!bad.status.success() && text(&bad.stderr).contains("--threads"), "{}", text(&bad.stderr));
+}

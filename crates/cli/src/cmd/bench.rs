@@ -5,6 +5,11 @@
 //! catalogue objects rendered by `pinch-sim`, and DBSCAN alone on the sampled clouds. With
 //! `--export DIR` it writes those frames' clouds as `.npy` and its own timings as JSON, for
 //! `benches/perception_sklearn.py`, which times the paper's Python pipeline on the same data.
+//!
+//! `pinch bench classifier` times the classifier network (paper §III-E.3, ResNet18 with a
+//! 5-channel stem) on burn's flex CPU backend, on a rayon pool of `--threads` threads: inference
+//! at batch 1 and 8 and one Adam training step at batch 8. `benches/classifier_torch.py` runs it
+//! and times the same network in PyTorch in the same run, for the comparison.
 
 use anyhow::Context;
 use nalgebra::{Isometry3, Rotation3, Translation3, UnitQuaternion, Vector3};
@@ -49,12 +54,33 @@ enum BenchCommand {
         #[arg(long)]
         json: bool,
     },
+    /// Time the classifier network: inference at batch 1 and 8, one Adam step at batch 8.
+    Classifier {
+        /// Threads of the rayon pool the flex backend runs on.
+        #[arg(long, default_value_t = 1)]
+        threads: usize,
+        /// Side of the square 5-channel input, pixels (the paper's 300; the `cpu` config's 96).
+        #[arg(long, default_value_t = 300)]
+        input_px: usize,
+        /// Timed inference calls at each batch size.
+        #[arg(long, default_value_t = 20)]
+        iterations: usize,
+        /// Timed training steps.
+        #[arg(long, default_value_t = 5)]
+        train_steps: usize,
+        #[arg(long)]
+        json: bool,
+    },
 }
 
 pub fn run(args: Args) -> anyhow::Result<()> {
     match args.command {
         BenchCommand::Perception { frames, iterations, seed, config, export, json } => {
             perception(frames, iterations, seed, config, export, json)
+        }
+        BenchCommand::Classifier { threads, input_px, iterations, train_steps, json } => {
+            let run = ClassifierRun { threads, input_px, iterations, train_steps };
+            classifier(&run, json)
         }
     }
 }
@@ -111,26 +137,12 @@ fn perception(
         depths.push(render(&calib, &objects, &RenderOptions { seed: seed ^ k as u64, ..Default::default() })?.depth);
     }
     let perceptions: Vec<_> = depths.iter().map(|d| perceiver.perceive_depth(d)).collect::<Result<_, _>>()?;
-    let full_frame = Timing::of(
-        (0..iterations)
-            .map(|i| {
-                let start = Instant::now();
-                std::hint::black_box(perceiver.perceive_depth(&depths[i % frames]).expect("perceived once already"));
-                start.elapsed().as_secs_f64() * 1e6
-            })
-            .collect(),
-    );
-    let dbscan_alone = Timing::of(
-        (0..iterations)
-            .map(|i| {
-                let start = Instant::now();
-                std::hint::black_box(
-                    dbscan(&perceptions[i % frames].points_m, &config.dbscan).expect("ran once already"),
-                );
-                start.elapsed().as_secs_f64() * 1e6
-            })
-            .collect(),
-    );
+    let full_frame = timed(iterations, |i| {
+        std::hint::black_box(perceiver.perceive_depth(&depths[i % frames]).expect("perceived once already"));
+    });
+    let dbscan_alone = timed(iterations, |i| {
+        std::hint::black_box(dbscan(&perceptions[i % frames].points_m, &config.dbscan).expect("ran once already"));
+    });
     let mean_sampled_points = perceptions.iter().map(|p| p.points_m.len()).sum::<usize>() as f64 / frames as f64;
     let report = Report { frames, objects_per_frame, mean_sampled_points, full_frame, dbscan_alone, config };
     if let Some(dir) = &export {
@@ -150,6 +162,99 @@ fn perception(
         line(&format!("  DBSCAN alone on the sampled cloud ({mean_sampled_points:.0} points)"), &report.dbscan_alone);
     }
     Ok(())
+}
+
+#[derive(Clone, Copy, Serialize)]
+struct ClassifierRun {
+    threads: usize,
+    input_px: usize,
+    iterations: usize,
+    train_steps: usize,
+}
+
+#[derive(Serialize)]
+struct ClassifierReport {
+    run: ClassifierRun,
+    /// Threads of the pool the timings ran on, as rayon reports it from inside.
+    pool_threads: usize,
+    inference_batch_1: Timing,
+    inference_batch_8: Timing,
+    adam_step_batch_8: Timing,
+}
+
+fn classifier(run: &ClassifierRun, json: bool) -> anyhow::Result<()> {
+    anyhow::ensure!(run.threads > 0, "--threads must be at least 1");
+    anyhow::ensure!(run.iterations > 0 && run.train_steps > 0, "--iterations and --train-steps must be at least 1");
+    // The stem, the max-pool and three stride-2 stages divide the side by 32.
+    anyhow::ensure!(
+        run.input_px >= 32,
+        "--input-px must be at least 32 (the network divides it by 32), got {}",
+        run.input_px
+    );
+    let pool = rayon::ThreadPoolBuilder::new().num_threads(run.threads).build().context("building the thread pool")?;
+    let report = pool.install(|| time_network(run));
+    if json {
+        println!("{}", serde_json::to_string_pretty(&report)?);
+    } else {
+        let ms = |t: &Timing| format!("median {:.1} ms, p95 {:.1} ms", t.median_us / 1e3, t.p95_us / 1e3);
+        println!("classifier network 5×{0}×{0} on burn-flex, {1} thread(s):", run.input_px, run.threads);
+        println!("  inference batch 1: {}", ms(&report.inference_batch_1));
+        println!("  inference batch 8: {}", ms(&report.inference_batch_8));
+        println!("  Adam step batch 8: {}", ms(&report.adam_step_batch_8));
+    }
+    Ok(())
+}
+
+/// Runs `f(0)` once untimed (allocations, kernel selection), then times `f(i)` for `i` in
+/// `0..n`, microseconds.
+fn timed(n: usize, mut f: impl FnMut(usize)) -> Timing {
+    f(0);
+    Timing::of(
+        (0..n)
+            .map(|i| {
+                let start = Instant::now();
+                f(i);
+                start.elapsed().as_secs_f64() * 1e6
+            })
+            .collect(),
+    )
+}
+
+fn time_network(run: &ClassifierRun) -> ClassifierReport {
+    use burn::prelude::*;
+    use pinch_classify::train::{optimizer, train_step};
+    use pinch_classify::{ClassifierNet, NetConfig, TrainConfig};
+    let input = |batch: usize, device: &Device| -> Tensor<4> {
+        Tensor::random([batch, 5, run.input_px, run.input_px], burn::tensor::Distribution::Normal(0.0, 1.0), device)
+    };
+    let device = Device::flex();
+    let net = ClassifierNet::new(&NetConfig::default(), &device).valid();
+    let infer = |batch: usize| {
+        let x = input(batch, &device);
+        timed(run.iterations, |_| {
+            std::hint::black_box(net.forward(x.clone()).into_data());
+        })
+    };
+    let (inference_batch_1, inference_batch_8) = (infer(1), infer(8));
+
+    let device = Device::flex().autodiff();
+    let config = TrainConfig::paper();
+    let mut net = Some(ClassifierNet::new(&NetConfig::default(), &device));
+    let mut adam = optimizer(&config);
+    let x = input(8, &device);
+    let targets = Tensor::<1, Int>::from_data(TensorData::new((0..8i64).collect::<Vec<_>>(), [8]), &device);
+    let adam_step_batch_8 = timed(run.train_steps, |_| {
+        let taken = net.take().expect("the network is put back after every step");
+        let (next, _loss) = train_step(taken, &mut adam, x.clone(), targets.clone(), config.learning_rate);
+        net = Some(next);
+    });
+    ClassifierReport {
+        run: *run,
+        pool_threads: rayon::current_num_threads(),
+        inference_batch_1,
+        inference_batch_8,
+        adam_step_batch_8,
+    }
 }
 
 /// `count` random catalogue objects lying flat on the gel cap (θ ≤ 50°), each pressed 3.5–5.5 mm.
