@@ -58,6 +58,14 @@ pub struct TactileClosing {
     /// two to five objects by the ground truth, their dents only fell below perception's 3 mm,
     /// and disagreements rose from 1 to 5; `pinch demo --attempts 30` on seed 0 succeeded in
     /// 23.3 % instead of 40.0 %.)
+    ///
+    /// (Regripping the same way when the right fingertip lost the object during in-hand control,
+    /// once per attempt, did not pay: on `pinch demo --attempts 30`, seeds 0 and 1, it found the
+    /// object again in 1 of 6 losses, and the pile it disturbed gave 7 and 14 successes against
+    /// 12 and 17 without it. Without it the ground truth at the loss still has the object
+    /// touching a gel (seed 1: 5 of 5 losses), but on its way out: in a traced loss it slid from
+    /// 33–41° off the right apex, 5 mm deep, to 69° and 1 mm within one 0.1 s control period,
+    /// and fingertips turned back to face each other closed on nothing.)
     pub regrip_after_lift: bool,
 }
 
@@ -139,8 +147,10 @@ impl TactileClosing {
     /// regrip ([`Self::regrip_after_lift`]); None when it is off, or when the first closing
     /// sensed nothing or already reached `min_separation_m`.
     pub fn regrip(&self, stopped: &ClosingOutcome) -> Option<TactileClosing> {
-        let start = stopped.closed_to_m - self.step_m;
-        (self.regrip_after_lift && stopped.contact && start >= self.min_separation_m)
+        // The separations are sums of steps, so one step above the minimum may fall a rounding
+        // error short of it: compare with a nanometre's slack and clamp.
+        let start = (stopped.closed_to_m - self.step_m).max(self.min_separation_m);
+        (self.regrip_after_lift && stopped.contact && stopped.closed_to_m - self.step_m > self.min_separation_m - 1e-9)
             .then_some(TactileClosing { start_separation_m: start, ..*self })
     }
 
@@ -223,6 +233,12 @@ mod tests {
         assert!(commanded.iter().all(|&s| s < first.closed_to_m));
         let (nothing, _) = run(&closing, 0.0);
         assert_eq!(closing.regrip(&nothing), None, "nothing sensed: no regrip");
+        let (near_minimum, _) = run(&closing, 0.0272);
+        assert!((near_minimum.closed_to_m - 0.027).abs() < 1e-9, "{near_minimum:?}");
+        let last_step = closing.regrip(&near_minimum).expect("one step above the minimum is left");
+        assert_eq!(last_step.start_separation_m, closing.min_separation_m);
+        let (at_minimum, _) = run(&closing, 0.0262);
+        assert_eq!(closing.regrip(&at_minimum), None, "at the minimum already");
         assert_eq!(TactileClosing { regrip_after_lift: false, ..closing }.regrip(&first), None);
     }
 

@@ -345,7 +345,7 @@ impl Pipeline {
             );
         }
         scratch.grasp_sensed = Some(sensed);
-        scratch.ground_truth = self.cell.ground_truth.as_mut().map(|g| g.held_labels());
+        self.record_ground_truth(scratch);
         if sensed {
             go(State::Control, format!("the fingertips sense an object{closed_at}"))
         } else {
@@ -354,6 +354,11 @@ impl Pipeline {
             scratch.outcome = Some(Outcome::GraspFailed);
             go(State::Detect, format!("the fingertips sense nothing after the lift{closed_at}"))
         }
+    }
+
+    /// What the simulator says is between the fingertips now (nothing on a real cell).
+    fn record_ground_truth(&mut self, scratch: &mut Scratch) {
+        scratch.ground_truth = self.cell.ground_truth.as_mut().map(|g| g.held_labels()).or(scratch.ground_truth.take());
     }
 
     /// Commands the fingertips to face each other at `separation_m`.
@@ -440,12 +445,20 @@ impl Pipeline {
                     return go(State::Classification, format!("not centred within {steps} steps; classifying as held"));
                 }
                 Ok(step) => {
+                    tracing::debug!(
+                        step = steps,
+                        theta_ab_deg = step.theta_ab_rad.to_degrees(),
+                        deformation_error_mm = step.deformation_error_m * 1e3,
+                        limit_touched = step.limit_touched,
+                        "in-hand control step"
+                    );
                     self.cell.gripper.set_joint_targets(&step.targets).map_err(at)?;
                     self.cell.clock.wait(self.algorithms.controller.config().dt_s).map_err(at)?;
                     steps += 1;
                 }
                 Err(ControlError::ObjectLost) => {
                     scratch.control_steps = Some(steps);
+                    self.record_ground_truth(scratch);
                     let open = self.config.open_posture;
                     self.cell.gripper.set_joint_targets(&open).map_err(at)?;
                     scratch.outcome = Some(Outcome::LostInControl);
@@ -468,7 +481,7 @@ impl Pipeline {
     fn classification(&mut self, scratch: &mut Scratch) -> Result<Step, PipelineError> {
         let (right, right_perception) = self.sense(Fingertip::Right, State::Classification)?;
         let (left, left_perception) = self.sense(Fingertip::Left, State::Classification)?;
-        scratch.ground_truth = self.cell.ground_truth.as_mut().map(|g| g.held_labels()).or(scratch.ground_truth.take());
+        self.record_ground_truth(scratch);
         self.save_frames(scratch, &[("right", &right), ("left", &left)])?;
         let right_view = TactileView { frame: &right, perception: &right_perception };
         let left_view = TactileView { frame: &left, perception: &left_perception };

@@ -28,7 +28,8 @@ pub struct AttemptRecord {
     pub states: Vec<StateVisit>,
     /// Whether perception found a cluster after the lift (`None`: the grasp never happened).
     pub grasp_sensed: Option<bool>,
-    /// Labels of the objects really between the fingertips (simulation only; for scoring).
+    /// Labels of the objects really between the fingertips (simulation only; for scoring): at
+    /// the classification, when the object was lost in control, or else after the lift.
     pub ground_truth_labels: Option<Vec<u8>>,
     /// The prediction the machine acted on.
     pub prediction: Option<Prediction>,
