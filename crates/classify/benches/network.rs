@@ -1,6 +1,8 @@
 //! Latency of the classifier network on the flex CPU backend, at the paper's input (5×300×300):
 //! inference at batch 1 and one Adam training step at batch 8. Threads: flex uses rayon's global
 //! pool, so `RAYON_NUM_THREADS=1 cargo bench -p pinch-classify` measures one thread.
+//! `pinch bench classifier` times the same calls, and `benches/classifier_torch.py` sets it
+//! beside PyTorch on the same shapes in one run.
 
 use burn::prelude::*;
 use criterion::{Criterion, criterion_group, criterion_main};

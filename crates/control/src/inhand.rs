@@ -39,12 +39,19 @@ pub struct InHandConfig {
     /// Control period Δt, seconds. Default 0.1 (the paper's 10–13 Hz perception rate).
     pub dt_s: f64,
     /// C_y: the deformation depth the grasp is held at, metres. Default 5 mm, above the 3 mm at
-    /// which perception sees a contact and well inside the gel's 20 mm travel.
+    /// which perception sees a contact and well inside the gel's 20 mm travel. In the simulated
+    /// cell (`pinch demo --attempts 30`, both fingertips) a firmer hold cost more in
+    /// classification than it saved in dropped objects: 6 mm succeeded in 20.0 % and 16.7 % on
+    /// seeds 0 and 1 against 40.0 % and 56.7 % (seed 1: 6 objects lost in control against 5,
+    /// 13 misclassified against 3), and 7 mm on seed 1 lost none but misclassified 16 (16.7 %).
     pub target_deformation_m: f64,
     /// λ of the damped pseudo-inverse. Default 0.01 (rows are m/rad and rad/rad; the y row's
     /// singular value is ≈ 0.08 m in the grasp posture, so 0.01 only acts near singularities).
     pub damping: f64,
-    /// C of the null-space penalty f_pen = −C (q − q_mid), 1/s. Default 1.0.
+    /// C of the null-space penalty f_pen = −C (q − q_mid), 1/s. Default 1.0. (0 on `pinch demo
+    /// --attempts 30 --seed 1`: 4 objects lost in control against 5, but 16.7 % success against
+    /// 56.7 %, with 10 misclassified; the in-hand frames the shipped classifier was fine-tuned on
+    /// were taken with the penalty on.)
     pub null_space_gain: f64,
     /// θ_ab below which the object counts as centred, radians. Default 1°.
     pub tolerance_rad: f64,
