@@ -44,6 +44,9 @@ pub struct InHandConfig {
     /// classification than it saved in dropped objects: 6 mm succeeded in 20.0 % and 16.7 % on
     /// seeds 0 and 1 against 40.0 % and 56.7 % (seed 1: 6 objects lost in control against 5,
     /// 13 misclassified against 3), and 7 mm on seed 1 lost none but misclassified 16 (16.7 %).
+    /// Rolling at 7 mm and then easing the y row alone back to 5 mm before classifying gave
+    /// 43.3 % on both seeds; seed 1, rolling at 7 mm again, lost 5 objects (8 misclassified), so
+    /// the 7 mm run's zero losses came with its own, diverged pile rather than with the hold.
     pub target_deformation_m: f64,
     /// λ of the damped pseudo-inverse. Default 0.01 (rows are m/rad and rad/rad; the y row's
     /// singular value is ≈ 0.08 m in the grasp posture, so 0.01 only acts near singularities).
