@@ -149,9 +149,9 @@ impl TactileClosing {
     pub fn regrip(&self, stopped: &ClosingOutcome) -> Option<TactileClosing> {
         // The separations are sums of steps, so one step above the minimum may fall a rounding
         // error short of it: compare with a nanometre's slack and clamp.
-        let start = (stopped.closed_to_m - self.step_m).max(self.min_separation_m);
-        (self.regrip_after_lift && stopped.contact && stopped.closed_to_m - self.step_m > self.min_separation_m - 1e-9)
-            .then_some(TactileClosing { start_separation_m: start, ..*self })
+        let next = stopped.closed_to_m - self.step_m;
+        (self.regrip_after_lift && stopped.contact && next > self.min_separation_m - 1e-9)
+            .then_some(TactileClosing { start_separation_m: next.max(self.min_separation_m), ..*self })
     }
 
     /// Runs the closing on `cell` (whatever owns the gripper and the right sensor):
