@@ -322,7 +322,7 @@ impl Pipeline {
         let grasp_pose = Self::waypoint(&steps, ApproachStage::Grasp, State::Grasp)?;
         self.cell.arm.move_flange_until_contact(&grasp_pose, self.config.contact_stop_force_n).map_err(at)?;
         let closing = self.config.tactile_closing;
-        let mut closed = match closing {
+        let closed = match closing {
             Some(closing) => Some(self.close_until_sensed(&closing)?),
             None => {
                 let closed = self.config.closed_posture;
@@ -336,13 +336,10 @@ impl Pipeline {
         let mut sensed = self.sense_any()?;
         let mut closed_at = closed.as_ref().map_or(String::new(), ClosingOutcome::describe);
         if let Some(regrip) = closing.zip(closed).and_then(|(c, stopped)| c.regrip(&stopped)).filter(|_| !sensed) {
-            closed = Some(self.close_until_sensed(&regrip)?);
+            let again = self.close_until_sensed(&regrip)?;
             self.cell.clock.wait(self.config.sense_wait_s).map_err(at)?;
             sensed = self.sense_any()?;
-            closed_at += &format!(
-                ", nothing sensed after the lift, closed again{}",
-                closed.map_or(String::new(), |c| c.describe())
-            );
+            closed_at += &format!(", nothing sensed after the lift, closed again{}", again.describe());
         }
         scratch.grasp_sensed = Some(sensed);
         self.record_ground_truth(scratch);

@@ -195,8 +195,7 @@ fn grasp(args: GraspArgs) -> anyhow::Result<()> {
         }
         outcomes.push(outcome);
     }
-    let mut report = summarise(&world, &pile, settle_wall_s, outcomes);
-    report.closing = match &attempt.closing {
+    let closing = match &attempt.closing {
         Some(c) => format!(
             "by touch from {:.1} to at most {:.1} mm in {:.1} mm steps{}",
             c.start_separation_m * 1e3,
@@ -206,6 +205,7 @@ fn grasp(args: GraspArgs) -> anyhow::Result<()> {
         ),
         None => format!("to {:.1} mm", attempt.close_separation_m * 1e3),
     };
+    let report = summarise(&world, &pile, settle_wall_s, closing, outcomes);
     if args.json {
         println!("{}", serde_json::to_string_pretty(&report)?);
     } else {
@@ -214,7 +214,13 @@ fn grasp(args: GraspArgs) -> anyhow::Result<()> {
     Ok(())
 }
 
-fn summarise(world: &SimWorld, pile: &PileSpec, settle_wall_s: f64, outcomes: Vec<AttemptOutcome>) -> Report {
+fn summarise(
+    world: &SimWorld,
+    pile: &PileSpec,
+    settle_wall_s: f64,
+    closing: String,
+    outcomes: Vec<AttemptOutcome>,
+) -> Report {
     let n = outcomes.len().max(1) as f64;
     let sensed = outcomes.iter().filter(|o| o.sensed_held).count();
     let mut grasped: BTreeMap<u8, usize> = BTreeMap::new();
@@ -237,7 +243,7 @@ fn summarise(world: &SimWorld, pile: &PileSpec, settle_wall_s: f64, outcomes: Ve
     let mut walls: Vec<f64> = outcomes.iter().map(|o| o.wall_time_s).collect();
     walls.sort_by(f64::total_cmp);
     Report {
-        closing: String::new(),
+        closing,
         seed: world.config().seed,
         pile: pile.to_string(),
         settle: world.settle_report(),

@@ -19,7 +19,7 @@ use pinch_control::grasp::{
     ApproachStage, ApproachStep, BowlRegion, GraspConfig, GraspPlan, approach_waypoints, plan_grasp,
 };
 use pinch_control::inhand::{ContactMeasurement, InHandConfig, InHandController};
-use pinch_tactile::perceive::{Perceiver, PerceptionConfig};
+use pinch_tactile::{Perceiver, Perception, PerceptionConfig};
 use serde::Serialize;
 use std::path::Path;
 use std::time::Instant;
@@ -136,6 +136,11 @@ impl AttemptTools {
             .map_err(|e| WorldError::Config(format!("in-hand controller: {e}")))?;
         Ok(Self { perceiver, controller })
     }
+
+    /// Perception on one simulated fingertip frame.
+    fn perceive(&self, render: &TactileRender) -> Result<Perception, WorldError> {
+        self.perceiver.perceive_depth(&render.depth).map_err(|e| WorldError::Config(format!("perception: {e}")))
+    }
 }
 
 fn move_flange(world: &mut SimWorld, target: &pinch_core::Pose, config: &AttemptConfig) -> Result<(), String> {
@@ -178,11 +183,7 @@ fn close_by_touch(
             set_fingers(world, separation, config).map_err(|e| WorldError::Config(format!("attempt {index}: {e}")))
         },
         |world| {
-            let render = world.render_fingertip(0, &config.render)?;
-            let perception = tools
-                .perceiver
-                .perceive_depth(&render.depth)
-                .map_err(|e| WorldError::Config(format!("perception: {e}")))?;
+            let perception = tools.perceive(&world.render_fingertip(0, &config.render)?)?;
             Ok(perception.clusters.iter().any(|c| closing.counts_as_pinch(&c.contact_m)))
         },
     )
@@ -211,20 +212,14 @@ fn wait(world: &mut SimWorld, seconds: f64, config: &AttemptConfig) {
 }
 
 fn measurement(tools: &AttemptTools, render: &TactileRender) -> Result<Option<ContactMeasurement>, WorldError> {
-    let perception =
-        tools.perceiver.perceive_depth(&render.depth).map_err(|e| WorldError::Config(format!("perception: {e}")))?;
-    Ok(perception
+    Ok(tools
+        .perceive(render)?
         .largest()
         .map(|c| ContactMeasurement { p_obj_tip_m: c.contact_m, deformation_m: c.deformation_depth_m }))
 }
 
 fn cluster_count(tools: &AttemptTools, render: &TactileRender) -> Result<usize, WorldError> {
-    Ok(tools
-        .perceiver
-        .perceive_depth(&render.depth)
-        .map_err(|e| WorldError::Config(format!("perception: {e}")))?
-        .clusters
-        .len())
+    Ok(tools.perceive(render)?.clusters.len())
 }
 
 /// The in-hand loop on the simulated right sensor: perceive, step the controller, let the
