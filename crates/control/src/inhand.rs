@@ -23,7 +23,7 @@
 
 use nalgebra::{Matrix3x4, Matrix4, Point3, SMatrix, Vector3, Vector4};
 use pinch_core::{DeviceError, GripperJoints};
-use pinch_kinematics::{FINGER_DOF, GripperModel, KinematicsError, Side};
+use pinch_kinematics::{FINGER_DOF, GripperModel, KinematicsError, Side, split_fingers};
 use serde::{Deserialize, Serialize};
 use std::path::Path;
 use thiserror::Error;
@@ -193,21 +193,45 @@ impl InHandController {
         q: &GripperJoints,
         measurement: Option<&ContactMeasurement>,
     ) -> Result<InHandStep, ControlError> {
+        self.step_sensed_by(Side::Right, q, measurement)
+    }
+
+    /// One step led by the measurement of the `sensing` fingertip. The left fingertip's view is
+    /// reflected through the gripper's mirror plane (G's y = 0, between the fingers), where it is
+    /// the right fingertip's view of the mirrored grasp: the right chain at the left finger's
+    /// joint values is that reflection (the URDF's fingers are mirror images), so the right
+    /// finger's law runs on it unchanged and its targets, equal on both fingers, are the mirror
+    /// image of the motion it asks for. The grasp is mirror-symmetric, so the step centres the
+    /// object on the sensing fingertip, and through the symmetry on the other.
+    pub fn step_sensed_by(
+        &self,
+        sensing: Side,
+        q: &GripperJoints,
+        measurement: Option<&ContactMeasurement>,
+    ) -> Result<InHandStep, ControlError> {
         check_finite(q, measurement)?;
         let m = measurement.ok_or(ControlError::ObjectLost)?;
-        let q_right: [f64; FINGER_DOF] = std::array::from_fn(|i| q[i]);
-        let q_left: [f64; FINGER_DOF] = std::array::from_fn(|i| q[FINGER_DOF + i]);
-        let (tip_r, jacobian) = self.gripper.finger_kinematics(Side::Right, &q_right)?;
-        let tip_l = self.gripper.chain(Side::Left).forward(&q_left)?;
+        let (q_right, q_left) = split_fingers(q);
+        let (q_sensing, q_other, other) = match sensing {
+            Side::Right => (q_right, q_left, Side::Left),
+            Side::Left => (q_left, q_right, Side::Right),
+        };
+        let (right_chain_at_sensing, jacobian) = self.gripper.finger_kinematics(Side::Right, &q_sensing)?;
+        let tip_s = match sensing {
+            Side::Right => right_chain_at_sensing,
+            Side::Left => self.gripper.chain(Side::Left).forward(&q_sensing)?,
+        };
+        let tip_o = self.gripper.chain(other).forward(&q_other)?;
 
-        let p_r = tip_r.translation.vector;
-        let a = tip_l.translation.vector - p_r;
-        let b = (tip_r * m.p_obj_tip_m).coords - p_r;
+        let p_s = tip_s.translation.vector;
+        let reflect = |v: Vector3<f64>| if sensing == Side::Left { Vector3::new(v.x, -v.y, v.z) } else { v };
+        let a = reflect(tip_o.translation.vector - p_s);
+        let b = reflect((tip_s * m.p_obj_tip_m).coords - p_s);
         let theta = a.cross(&b).norm().atan2(a.dot(&b));
         let deformation_error = self.config.target_deformation_m - m.deformation_m;
         if theta < self.config.tolerance_rad {
             return Ok(InHandStep {
-                targets: mirrored(&q_right),
+                targets: mirrored(&q_sensing),
                 theta_ab_rad: theta,
                 deformation_error_m: deformation_error,
                 converged: true,
@@ -221,12 +245,12 @@ impl InHandController {
 
         let task = task_jacobian(&jacobian);
         let pinv = damped_pseudo_inverse(&task, self.config.damping);
-        let q_vec = Vector4::from(q_right);
+        let q_vec = Vector4::from(q_sensing);
         let q_mid = Vector4::from(std::array::from_fn::<f64, 4, _>(|i| self.gripper.mid_range()[i]));
         let f_pen = -self.config.null_space_gain * (q_vec - q_mid);
         let q_dot = pinv * v_des + null_space_projector(&task) * f_pen;
 
-        let (targets, limit_touched) = self.integrate(&q_right, &q_dot);
+        let (targets, limit_touched) = self.integrate(&q_sensing, &q_dot);
         Ok(InHandStep {
             targets: mirrored(&targets),
             theta_ab_rad: theta,
@@ -418,6 +442,30 @@ mod tests {
         let (theta0, theta1) = (angle(&before), angle(&after));
         assert!((theta0 - step.theta_ab_rad).abs() < 1e-12);
         assert!(theta1 < theta0 * 0.8, "θ_ab {theta0} → {theta1}");
+    }
+
+    #[test]
+    fn the_left_fingertips_view_is_the_right_ones_view_of_the_mirrored_grasp() {
+        let c = controller();
+        let mut q = c.gripper().facing_posture(0.026).unwrap();
+        q[FINGER_DOF] += 0.05;
+        q[FINGER_DOF + 2] -= 0.04;
+        // The mirror image of the grasp: the fingers swap joint values, points swap y's sign.
+        let swapped: GripperJoints = std::array::from_fn(|i| q[(i + FINGER_DOF) % (2 * FINGER_DOF)]);
+        let left_tip = c.gripper().chain(Side::Left).forward(&split_fingers(&q).1).unwrap();
+        let right_tip_mirrored = c.gripper().chain(Side::Right).forward(&split_fingers(&swapped).0).unwrap();
+        let contact = left_tip * Point3::new(0.003, -0.002, 0.0125);
+        let contact_mirrored = Point3::new(contact.x, -contact.y, contact.z);
+        let p_left = left_tip.inverse() * contact;
+        let p_right = right_tip_mirrored.inverse() * contact_mirrored;
+
+        let from_left = c.step_sensed_by(Side::Left, &q, Some(&measurement(p_left.coords.into(), 0.004))).unwrap();
+        let from_right = c.step(&swapped, Some(&measurement(p_right.coords.into(), 0.004))).unwrap();
+        assert!(from_left.theta_ab_rad > 5f64.to_radians(), "the test contact must be off centre");
+        assert!((from_right.theta_ab_rad - from_left.theta_ab_rad).abs() < 1e-9);
+        for (r, l) in from_right.targets.iter().zip(&from_left.targets) {
+            assert!((r - l).abs() < 1e-9, "{:?} against {:?}", from_right.targets, from_left.targets);
+        }
     }
 
     #[test]
