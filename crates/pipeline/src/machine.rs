@@ -19,6 +19,7 @@ use pinch_control::{
 use pinch_core::{
     Arm, Clock, DepthCamera, DeviceError, Gripper, GripperJoints, GroundTruth, Pose, TactileFrame, TactileSensor,
 };
+use pinch_kinematics::Side;
 use pinch_tactile::sensor::{write_depth_png_um, write_rgb_png};
 use pinch_tactile::{Perceiver, Perception};
 use serde::{Deserialize, Serialize};
@@ -69,8 +70,9 @@ pub struct PipelineConfig {
     pub sense_wait_s: f64,
     /// Close under tactile feedback (None: command `closed_posture` at once).
     pub tactile_closing: Option<TactileClosing>,
-    /// Right-sensor frames without a contact in a row after which in-hand control counts the
-    /// object as lost (1: the first such frame, the paper's behaviour). The fingers hold still
+    /// Frames without a contact in a row (on the right sensor; with `use_both_sensors`, on
+    /// both) after which in-hand control counts the object as lost (1: the first such frame,
+    /// the paper's behaviour). The fingers hold still
     /// over the frames before it, which rides out frames a real sensor drops. In simulation 3
     /// gave no gain: on seed 1, 4 of 30 attempts were lost in control against 5, and the later
     /// attempts, on a pile that had diverged, succeeded in 11 against 17.
@@ -79,9 +81,11 @@ pub struct PipelineConfig {
     pub max_detect_frames: usize,
     /// Labels that send the machine back to `initial` (21: two screws, 22: plane/nothing).
     pub reject_labels: Vec<u8>,
-    /// Act on the classification from both fingertips (pinch's extension, late fusion)
-    /// instead of the right one only. Both are computed and recorded either way, so one run
-    /// measures the two settings side by side.
+    /// Use both fingertips' sensors (pinch's extension, the paper's future work): act on the
+    /// classification from both (late fusion) instead of the right one only, sense the grasp
+    /// from either, and let the left fingertip lead in-hand control while the right one sees no
+    /// contact ([`InHandController::step_sensed_by`]). Both classifications are computed and
+    /// recorded either way, so one run measures the two classification settings side by side.
     pub use_both_sensors: bool,
     pub bins: BinLayout,
 }
@@ -420,16 +424,13 @@ impl Pipeline {
                 state: State::Control,
                 detail: format!("the gripper reported {} joints, expected 8", state.positions_rad.len()),
             })?;
-            let (_, perception) = self.sense(Fingertip::Right, State::Control)?;
-            let measurement = perception
-                .largest()
-                .map(|c| ContactMeasurement { p_obj_tip_m: c.contact_m, deformation_m: c.deformation_depth_m });
+            let (sensing, measurement) = self.contact_measurement()?;
             missed = if measurement.is_some() { 0 } else { missed + 1 };
             if measurement.is_none() && missed < self.config.control_lost_frames {
                 self.cell.clock.wait(self.algorithms.controller.config().dt_s).map_err(at)?;
                 continue;
             }
-            match self.algorithms.controller.step(&q, measurement.as_ref()) {
+            match self.algorithms.controller.step_sensed_by(sensing, &q, measurement.as_ref()) {
                 Ok(step) if step.converged => {
                     scratch.control_steps = Some(steps);
                     return go(
@@ -447,6 +448,7 @@ impl Pipeline {
                         theta_ab_deg = step.theta_ab_rad.to_degrees(),
                         deformation_error_mm = step.deformation_error_m * 1e3,
                         limit_touched = step.limit_touched,
+                        ?sensing,
                         "in-hand control step"
                     );
                     self.cell.gripper.set_joint_targets(&step.targets).map_err(at)?;
@@ -464,6 +466,22 @@ impl Pipeline {
                 Err(e) => return Err(PipelineError::Algorithm { state: State::Control, detail: e.to_string() }),
             }
         }
+    }
+
+    /// The in-hand controller's input: the right fingertip's contact, or, with both sensors in
+    /// use, the left one's when the right sees none (the object has rolled off the right gel's
+    /// 3 mm threshold but is still pressed into the left one).
+    fn contact_measurement(&mut self) -> Result<(Side, Option<ContactMeasurement>), PipelineError> {
+        let measure = |perception: &Perception| {
+            perception
+                .largest()
+                .map(|c| ContactMeasurement { p_obj_tip_m: c.contact_m, deformation_m: c.deformation_depth_m })
+        };
+        let right = measure(&self.sense(Fingertip::Right, State::Control)?.1);
+        if right.is_some() || !self.config.use_both_sensors {
+            return Ok((Side::Right, right));
+        }
+        Ok((Side::Left, measure(&self.sense(Fingertip::Left, State::Control)?.1)))
     }
 
     fn classify(&mut self, views: &[TactileView<'_>]) -> Result<Prediction, PipelineError> {

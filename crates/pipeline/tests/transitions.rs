@@ -91,7 +91,7 @@ impl DepthCamera for ScriptedCamera {
 }
 
 /// What a fingertip shows: nothing, or a 5 mm dent `offset_rad` off the sensor axis.
-#[derive(Clone, Copy)]
+#[derive(Debug, Clone, Copy)]
 enum Touch {
     Nothing,
     Dent { offset_rad: f64 },
@@ -442,5 +442,36 @@ fn control_rides_out_frames_without_a_contact_up_to_its_limit() {
         p.config.control_lost_frames = lost_frames;
         let (record, _) = p.run_attempt(0, Start::Initial);
         assert_eq!(record.outcome, expected, "two empty frames with control_lost_frames = {lost_frames}");
+    }
+}
+
+#[test]
+fn with_both_sensors_the_left_fingertip_leads_control_while_the_right_sees_nothing() {
+    let off_centre = Touch::Dent { offset_rad: 0.35 };
+    let script = || Script {
+        camera: vec![true],
+        right: vec![off_centre, off_centre, Touch::Nothing, CENTRED],
+        labels: vec![5],
+        fail_on_move: None,
+    };
+    // Left captures: after the lift, then at the control step where the right sees nothing.
+    for (both, left_at_loss, expected) in [
+        (true, off_centre, Outcome::Sorted { label: 5 }),
+        (true, Touch::Nothing, Outcome::LostInControl),
+        (false, off_centre, Outcome::LostInControl),
+    ] {
+        let log = Log::default();
+        let mut p = pipeline(script(), &log);
+        p.config.use_both_sensors = both;
+        p.cell.left_sensor = Box::new(ScriptedSensor {
+            calibration: Calibration::densetact_default(),
+            script: vec![off_centre, left_at_loss, CENTRED].into(),
+            last: Touch::Nothing,
+        });
+        let (record, _) = p.run_attempt(0, Start::Initial);
+        assert_eq!(record.outcome, expected, "both sensors {both}, left at the right's loss {left_at_loss:?}");
+        if expected == (Outcome::Sorted { label: 5 }) {
+            assert!(record.control_steps >= Some(2), "the right-led step, the left-led one, then on to centring");
+        }
     }
 }

@@ -41,7 +41,9 @@ pub struct Args {
     /// The pile, LABEL:COUNT,… (default: the paper's 3:50,6:50,8:50,1:100,5:100,7:100).
     #[arg(long)]
     objects: Option<String>,
-    /// Act on the right fingertip's classification only (the paper) instead of both fingertips'.
+    /// Use the right fingertip's sensor only, as the paper does: act on its classification alone
+    /// and end in-hand control when it loses the contact (both fingertips by default: late fusion,
+    /// and the left one leads control while the right one sees nothing).
     #[arg(long)]
     one_sensor: bool,
     /// Close the fingers straight to a 26 mm separation instead of stopping at the first
