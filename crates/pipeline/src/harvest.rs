@@ -251,6 +251,7 @@ mod tests {
             prediction_right_only: None,
             prediction_both: None,
             control_steps: None,
+            left_led_control_steps: 0,
             outcome: Outcome::Rejected { label: 21 },
             frames,
             backend: Default::default(),

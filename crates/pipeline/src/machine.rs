@@ -72,8 +72,8 @@ pub struct PipelineConfig {
     pub tactile_closing: Option<TactileClosing>,
     /// Frames without a contact in a row (on the right sensor; with `use_both_sensors`, on
     /// both) after which in-hand control counts the object as lost (1: the first such frame,
-    /// the paper's behaviour). The fingers hold still
-    /// over the frames before it, which rides out frames a real sensor drops. In simulation 3
+    /// the paper's behaviour). The fingers hold still over the frames before it, which rides
+    /// out frames a real sensor drops. In simulation 3
     /// gave no gain: on seed 1, 4 of 30 attempts were lost in control against 5, and the later
     /// attempts, on a pile that had diverged, succeeded in 11 against 17.
     pub control_lost_frames: usize,
@@ -149,6 +149,7 @@ struct Scratch {
     prediction_right_only: Option<Prediction>,
     prediction_both: Option<Prediction>,
     control_steps: Option<usize>,
+    left_led_control_steps: usize,
     outcome: Option<Outcome>,
 }
 
@@ -211,6 +212,7 @@ impl Pipeline {
                     prediction_right_only: scratch.prediction_right_only,
                     prediction_both: scratch.prediction_both,
                     control_steps: scratch.control_steps,
+                    left_led_control_steps: scratch.left_led_control_steps,
                     outcome,
                     frames: scratch.frames,
                     backend: Default::default(),
@@ -454,6 +456,7 @@ impl Pipeline {
                     self.cell.gripper.set_joint_targets(&step.targets).map_err(at)?;
                     self.cell.clock.wait(self.algorithms.controller.config().dt_s).map_err(at)?;
                     steps += 1;
+                    scratch.left_led_control_steps += usize::from(sensing == Side::Left);
                 }
                 Err(ControlError::ObjectLost) => {
                     scratch.control_steps = Some(steps);

@@ -40,6 +40,10 @@ pub struct AttemptRecord {
     #[serde(default)]
     pub prediction_both: Option<Prediction>,
     pub control_steps: Option<usize>,
+    /// Of `control_steps`, those led by the left fingertip while the right one saw no contact
+    /// (both sensors in use; 0 in records written before this field).
+    #[serde(default)]
+    pub left_led_control_steps: usize,
     pub outcome: Outcome,
     /// Frames saved during the attempt.
     pub frames: Vec<PathBuf>,
@@ -182,6 +186,7 @@ mod tests {
             prediction_right_only: Some(Prediction { label: 3, confidence: 0.9 }),
             prediction_both: Some(Prediction { label: 3, confidence: 0.95 }),
             control_steps: Some(7),
+            left_led_control_steps: 0,
             outcome: Outcome::Sorted { label: 3 },
             frames: vec![],
             backend: Default::default(),

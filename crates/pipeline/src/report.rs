@@ -82,6 +82,9 @@ pub struct RunReport {
     pub grasps_sensed: usize,
     pub failed_grasps: usize,
     pub lost_in_control: usize,
+    /// Attempts in which the left fingertip led in-hand control for at least one step (the
+    /// right one saw no contact).
+    pub left_led_control: usize,
     pub safe_stops: usize,
     /// Grasps that held two or more objects (ground truth).
     pub multiple_objects_held: usize,
@@ -161,6 +164,7 @@ impl RunReport {
             grasps_sensed: records.iter().filter(|r| r.grasp_sensed == Some(true)).count(),
             failed_grasps: count(|o| *o == Outcome::GraspFailed),
             lost_in_control: count(|o| *o == Outcome::LostInControl),
+            left_led_control: records.iter().filter(|r| r.left_led_control_steps > 0).count(),
             safe_stops: count(Outcome::is_safe_stop),
             multiple_objects_held: records
                 .iter()
@@ -265,6 +269,12 @@ pub fn markdown(report: &RunReport, title_line: &str, figures: &ReportFigures) -
     );
     let _ = writeln!(
         md,
+        "| in-hand control led by the left fingertip (right one saw nothing) | {} | {:.0} | — |",
+        report.left_led_control,
+        scaled(report.left_led_control)
+    );
+    let _ = writeln!(
+        md,
         "| grasps holding two or more objects (truth) | {} | {:.0} | — |",
         report.multiple_objects_held,
         scaled(report.multiple_objects_held)
@@ -346,6 +356,7 @@ mod tests {
             prediction_right_only: p(right),
             prediction_both: p(both),
             control_steps: None,
+            left_led_control_steps: 0,
             outcome,
             frames: vec![],
             backend: Default::default(),

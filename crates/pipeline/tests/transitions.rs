@@ -472,6 +472,7 @@ fn with_both_sensors_the_left_fingertip_leads_control_while_the_right_sees_nothi
         assert_eq!(record.outcome, expected, "both sensors {both}, left at the right's loss {left_at_loss:?}");
         if expected == (Outcome::Sorted { label: 5 }) {
             assert!(record.control_steps >= Some(2), "the right-led step, the left-led one, then on to centring");
+            assert_eq!(record.left_led_control_steps, 1);
         }
     }
 }
