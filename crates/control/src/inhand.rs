@@ -20,6 +20,10 @@
 //!   exponential convergence θ_{k+1} ≈ (1 − K_p) θ_k.
 //! - "The other finger gets the same value": with `assets/gripper.urdf`'s mirrored left finger,
 //!   equal joint values are the mirror-image pose, so the left target equals the right one.
+//!
+//! Beyond the paper (its future work: the second fingertip's sensor for a more stable grasp),
+//! [`InHandController::step_sensed_by`] runs the same law on the left fingertip's measurement,
+//! reflected through the mirror plane, for when the right one sees no contact.
 
 use nalgebra::{Matrix3x4, Matrix4, Point3, SMatrix, Vector3, Vector4};
 use pinch_core::{DeviceError, GripperJoints};
