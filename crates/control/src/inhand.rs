@@ -216,16 +216,13 @@ impl InHandController {
         check_finite(q, measurement)?;
         let m = measurement.ok_or(ControlError::ObjectLost)?;
         let (q_right, q_left) = split_fingers(q);
-        let (q_sensing, q_other, other) = match sensing {
-            Side::Right => (q_right, q_left, Side::Left),
-            Side::Left => (q_left, q_right, Side::Right),
-        };
+        let q_sensing = if sensing == Side::Right { q_right } else { q_left };
         let (right_chain_at_sensing, jacobian) = self.gripper.finger_kinematics(Side::Right, &q_sensing)?;
-        let tip_s = match sensing {
-            Side::Right => right_chain_at_sensing,
-            Side::Left => self.gripper.chain(Side::Left).forward(&q_sensing)?,
+        let left_tip = self.gripper.chain(Side::Left).forward(&q_left)?;
+        let (tip_s, tip_o) = match sensing {
+            Side::Right => (right_chain_at_sensing, left_tip),
+            Side::Left => (left_tip, self.gripper.chain(Side::Right).forward(&q_right)?),
         };
-        let tip_o = self.gripper.chain(other).forward(&q_other)?;
 
         let p_s = tip_s.translation.vector;
         let reflect = |v: Vector3<f64>| if sensing == Side::Left { Vector3::new(v.x, -v.y, v.z) } else { v };
