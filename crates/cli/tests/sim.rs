@@ -1,4 +1,4 @@
-//! `pinch sim grasp`: bad input is refused with a clear message; a short run reports.
+//! `pinch sim grasp` and `pinch sim inhand`: bad input is refused with a clear message; a short run reports.
 
 mod common;
 use common::*;
@@ -50,4 +50,28 @@ fn small_run_reports_json_and_records() {
     assert!(report["success_rate"].as_f64().unwrap() >= 0.0);
     let attempt = record.join("attempt_0000");
     assert!(attempt.join("wrist_depth.npy").exists() && attempt.join("outcome.json").exists());
+}
+
+#[test]
+fn inhand_trials_report_a_tally_per_label_and_refuse_bad_input() {
+    let dir = tempfile::tempdir().unwrap();
+    let config = dir.path().join("edge.toml");
+    std::fs::write(&config, "view_edge_rad = 0.7\n").unwrap();
+    let out =
+        pinch(&["sim", "inhand", "--trials", "2", "--labels", "6,8", "--json", "--config", config.to_str().unwrap()]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let report: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(report["total"]["trials"], 2);
+    assert_eq!(report["per_label"]["6"]["trials"], 1);
+    assert_eq!(report["trials"].as_array().unwrap().len(), 2);
+    let sensed = report["total"]["sensed"].as_u64().unwrap();
+    let ends = ["converged", "dropped", "unseen", "at_view_edge", "step_limit"];
+    let ended: u64 = ends.iter().map(|k| report["total"][k].as_u64().unwrap()).sum();
+    assert_eq!(ended, sensed, "every sensed trial ends one way: {report}");
+
+    let err = |args: &[&str]| String::from_utf8_lossy(&pinch(args).stderr).into_owned();
+    assert!(err(&["sim", "inhand", "--labels", "3,42"]).contains("--labels"));
+    assert!(err(&["sim", "inhand", "--max-offset-mm=-1"]).contains("--max-offset-mm"));
+    std::fs::write(&config, "view_edge_rad = 3.0\n").unwrap();
+    assert!(err(&["sim", "inhand", "--config", config.to_str().unwrap()]).contains("view_edge_rad"));
 }

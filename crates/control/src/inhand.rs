@@ -24,6 +24,18 @@
 //! Beyond the paper (its future work: the second fingertip's sensor for a more stable grasp),
 //! [`InHandController::step_sensed_by`] runs the same law on the left fingertip's measurement,
 //! reflected through the mirror plane, for when the right one sees no contact.
+//!
+//! Also beyond the paper, `view_edge_rad` stops the rolling once the contact estimate is that
+//! far from the sensing gel's apex. θ_ab does not change when a fingertip turns about its own
+//! centre while the object stays put (a, b and p_obj turn together), so the commanded ω only
+//! centres the object through the rolling and the tip translation it causes. In the physics
+//! world (`pinch sim inhand --trials 60 --seed 2`, screws 3, 6, 8 pinched up to 6 mm off
+//! centre) 6 of 60 starts were lost that way: θ_ab stalled at 11–20° while the fingertips
+//! turned under a screw that stayed where it was, the contact walked from 20° off the apex to
+//! 45–61°, and perception lost it, the screw still pressed into the gel. Stopping at 40° lost
+//! none and stopped 9 starts at the edge (51 converged instead of 54: three that would have
+//! come back); 35°: 0 lost, 11 stopped; 45°: 2 lost, 7 stopped; 50°: 3 lost, 6 stopped. The
+//! pipeline classifies an object stopped at the edge as held, as it does after `max_steps`.
 
 use nalgebra::{Matrix3x4, Matrix4, Point3, SMatrix, Vector3, Vector4};
 use pinch_core::{DeviceError, GripperJoints};
@@ -68,6 +80,10 @@ pub struct InHandConfig {
     pub max_joint_step_rad: f64,
     /// Normalise v̂_rot to a unit axis (see the module docs). Default true.
     pub unit_rotation_axis: bool,
+    /// Beyond the paper: a contact estimate farther than this from the sensing gel's apex ends
+    /// the rolling, radians; the step holds the posture and sets [`InHandStep::at_view_edge`].
+    /// None: roll on (the paper). See the module docs for why and what it measured.
+    pub view_edge_rad: Option<f64>,
 }
 
 impl Default for InHandConfig {
@@ -82,6 +98,7 @@ impl Default for InHandConfig {
             max_steps: 200,
             max_joint_step_rad: 0.1,
             unit_rotation_axis: true,
+            view_edge_rad: None,
         }
     }
 }
@@ -121,6 +138,11 @@ impl InHandConfig {
         non_negative("null_space_gain", self.null_space_gain)?;
         positive("tolerance_rad", self.tolerance_rad)?;
         positive("max_joint_step_rad", self.max_joint_step_rad)?;
+        if let Some(edge) = self.view_edge_rad
+            && !(edge.is_finite() && edge > 0.0 && edge < std::f64::consts::FRAC_PI_2)
+        {
+            return Err(format!("`view_edge_rad` must be in (0, π/2), got {edge}"));
+        }
         if self.max_steps == 0 {
             return Err("`max_steps` must be at least 1".into());
         }
@@ -148,6 +170,8 @@ pub enum ControlError {
     ObjectLost,
     #[error("no convergence after {steps} steps (θ_ab = {theta_deg:.2}°)")]
     StepLimit { steps: usize, theta_deg: f64 },
+    #[error("the contact reached the edge of the sensor's view after {steps} steps (θ_ab = {theta_deg:.2}°)")]
+    AtViewEdge { steps: usize, theta_deg: f64 },
     #[error(transparent)]
     Kinematics(#[from] KinematicsError),
     #[error(transparent)]
@@ -167,6 +191,9 @@ pub struct InHandStep {
     pub converged: bool,
     /// A target was clamped to a joint limit.
     pub limit_touched: bool,
+    /// The contact estimate lies beyond `view_edge_rad` from the gel's apex: the targets hold
+    /// the current posture, and the caller should stop rolling.
+    pub at_view_edge: bool,
 }
 
 /// The controller: a config and the gripper model it runs on.
@@ -230,13 +257,16 @@ impl InHandController {
         let b = reflect((tip_s * m.p_obj_tip_m).coords - p_s);
         let theta = a.cross(&b).norm().atan2(a.dot(&b));
         let deformation_error = self.config.target_deformation_m - m.deformation_m;
-        if theta < self.config.tolerance_rad {
+        let converged = theta < self.config.tolerance_rad;
+        let at_view_edge = self.config.view_edge_rad.is_some_and(|edge| off_apex_rad(&m.p_obj_tip_m) > edge);
+        if converged || at_view_edge {
             return Ok(InHandStep {
                 targets: mirrored(&q_sensing),
                 theta_ab_rad: theta,
                 deformation_error_m: deformation_error,
-                converged: true,
+                converged,
                 limit_touched: false,
+                at_view_edge: at_view_edge && !converged,
             });
         }
         let axis = self.rotation_axis(&a, &b);
@@ -258,6 +288,7 @@ impl InHandController {
             deformation_error_m: deformation_error,
             converged: false,
             limit_touched,
+            at_view_edge: false,
         })
     }
 
@@ -289,6 +320,11 @@ impl InHandController {
         });
         (targets, touched)
     }
+}
+
+/// Angle of a point in a fingertip frame from the gel's apex (+z), radians.
+pub fn off_apex_rad(p_tip: &Point3<f64>) -> f64 {
+    p_tip.coords.xy().norm().atan2(p_tip.z)
 }
 
 /// Rows (v_y, ω_x, ω_z) of the 6×4 geometric Jacobian.
@@ -380,6 +416,9 @@ impl InHandController {
             run.deformation_m.push(measurement.map_or(f64::NAN, |m| m.deformation_m));
             if step.converged {
                 return Ok(run);
+            }
+            if step.at_view_edge {
+                return Err(ControlError::AtViewEdge { steps: run.steps, theta_deg: step.theta_ab_rad.to_degrees() });
             }
             if run.steps == self.config.max_steps {
                 return Err(ControlError::StepLimit { steps: run.steps, theta_deg: step.theta_ab_rad.to_degrees() });
@@ -483,6 +522,36 @@ mod tests {
             Err(ControlError::NonFinite { .. })
         ));
         assert!(c.step(&q, Some(&measurement([0.0, 0.0, 0.01], f64::NAN))).is_err());
+    }
+
+    #[test]
+    fn a_contact_beyond_the_view_edge_stops_the_rolling_and_holds_the_posture() {
+        let edge = 40f64.to_radians();
+        let guarded = InHandController::new(
+            InHandConfig { view_edge_rad: Some(edge), ..InHandConfig::default() },
+            GripperModel::pinch().unwrap(),
+        )
+        .unwrap();
+        let q = guarded.gripper().facing_posture(0.026).unwrap();
+        let at = |deg: f64| {
+            let r = 0.012;
+            measurement([0.0, r * deg.to_radians().sin(), r * deg.to_radians().cos()], 0.005)
+        };
+        assert!((off_apex_rad(&at(45.0).p_obj_tip_m) - 45f64.to_radians()).abs() < 1e-12);
+        let beyond = guarded.step(&q, Some(&at(45.0))).unwrap();
+        assert!(beyond.at_view_edge && !beyond.converged, "{beyond:?}");
+        assert_eq!(beyond.targets, q);
+        let inside = guarded.step(&q, Some(&at(35.0))).unwrap();
+        assert!(!inside.at_view_edge && inside.targets != q);
+        // The paper's controller (no guard) rolls on at any angle.
+        let paper = controller().step(&q, Some(&at(45.0))).unwrap();
+        assert!(!paper.at_view_edge && paper.targets != q);
+        assert!(
+            InHandConfig::from_toml_str("view_edge_rad = 2.0", "edge.toml")
+                .unwrap_err()
+                .to_string()
+                .contains("view_edge_rad")
+        );
     }
 
     #[test]

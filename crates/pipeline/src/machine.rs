@@ -440,6 +440,16 @@ impl Pipeline {
                         format!("centred: θ_ab = {:.2}° after {steps} steps", step.theta_ab_rad.to_degrees()),
                     );
                 }
+                Ok(step) if step.at_view_edge => {
+                    scratch.control_steps = Some(steps);
+                    return go(
+                        State::Classification,
+                        format!(
+                            "the contact reached the edge of the sensor's view after {steps} steps (θ_ab = {:.1}°); classifying as held",
+                            step.theta_ab_rad.to_degrees()
+                        ),
+                    );
+                }
                 Ok(_) if steps == self.algorithms.controller.config().max_steps => {
                     scratch.control_steps = Some(steps);
                     return go(State::Classification, format!("not centred within {steps} steps; classifying as held"));

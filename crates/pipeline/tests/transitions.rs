@@ -476,3 +476,28 @@ fn with_both_sensors_the_left_fingertip_leads_control_while_the_right_sees_nothi
         }
     }
 }
+
+#[test]
+fn a_contact_at_the_edge_of_the_view_ends_the_rolling_and_goes_to_classification() {
+    let off_centre = Touch::Dent { offset_rad: 0.35 };
+    let near_edge = Touch::Dent { offset_rad: 50f64.to_radians() };
+    let log = Log::default();
+    let mut p = pipeline(
+        Script {
+            camera: vec![true],
+            right: vec![off_centre, off_centre, near_edge],
+            labels: vec![5],
+            fail_on_move: None,
+        },
+        &log,
+    );
+    let gripper = p.algorithms.controller.gripper().clone();
+    let config = InHandConfig { view_edge_rad: Some(40f64.to_radians()), ..InHandConfig::default() };
+    p.algorithms.controller = InHandController::new(config, gripper).unwrap();
+    let (record, _) = p.run_attempt(0, Start::Initial);
+    assert_legal(&record);
+    assert_eq!(record.outcome, Outcome::Sorted { label: 5 });
+    let control = record.states.iter().find(|v| v.state == State::Control).unwrap();
+    assert!(control.exit_reason.contains("edge of the sensor's view"), "{}", control.exit_reason);
+    assert_eq!(record.control_steps, Some(1), "the first frame rolls, the second is at the edge");
+}

@@ -37,6 +37,7 @@
 
 pub mod attempt;
 pub mod devices;
+pub mod inhand_trial;
 mod record;
 
 use crate::camera::{DepthScene, WristCameraConfig, render_depth};
@@ -65,6 +66,7 @@ use thiserror::Error;
 
 pub use attempt::{AttemptConfig, AttemptOutcome, AttemptTools, InHandOutcome, run_attempt};
 pub use devices::{SimArm, SimCell, SimClock, SimDepthCamera, SimGripper, SimGroundTruth, SimTactileSensor};
+pub use inhand_trial::{InHandTally, InHandTrial, InHandTrialConfig, run_inhand_trials};
 
 /// Collider user-data tags (low byte); objects carry their index in the bits above.
 pub const TABLE_TAG: u128 = 1;
@@ -572,6 +574,15 @@ impl SimWorld {
         }
         self.physics.remove_body_with_colliders(old, false);
         self.objects[index].body = new;
+    }
+
+    /// Switches gravity off (or back on) for object `index`, as if it were held in place; the
+    /// in-hand trials close the fingers on an object placed in the air.
+    pub fn set_object_weightless(&mut self, index: usize, weightless: bool) {
+        let Some(object) = self.objects.get(index).filter(|o| !o.removed) else { return };
+        let scale = if weightless { 0.0 } else { 1.0 };
+        self.physics.bodies[object.body].set_gravity_scale(scale, true);
+        self.stepping = true;
     }
 
     /// Removes an object (grasped and sorted): its body leaves the simulation.

@@ -66,3 +66,31 @@ fn closing_on_nothing_senses_nothing() {
     assert_eq!(clusters(&world, 0), 0);
     assert_eq!(clusters(&world, 1), 0);
 }
+
+#[test]
+fn in_hand_trials_start_where_placed_centre_the_screw_and_repeat_with_the_seed() {
+    use pinch_sim::world::{InHandTally, InHandTrialConfig, run_inhand_trials};
+    let centred = InHandTrialConfig { max_offset_m: 0.0, ..InHandTrialConfig::default() };
+    // A short screw placed on the fingertips' axis starts near centred (its head, pressed in
+    // deeper than its shank, pulls the contact estimate a little off the axis).
+    let on_axis = run_inhand_trials(&mut empty_world(), &centred, &[6], 1, 5, |_| {}).unwrap();
+    let h = on_axis[0].inhand.as_ref().expect("the pinched screw is sensed");
+    assert!(h.first_theta_ab_deg < 12.0, "placed on the fingertips' axis, θ_ab starts at {:.1}°", h.first_theta_ab_deg);
+    assert!(on_axis[0].converged(), "{on_axis:?}");
+
+    let config = InHandTrialConfig::default();
+    let first = run_inhand_trials(&mut empty_world(), &config, &[3, 6], 2, 5, |_| {}).unwrap();
+    let tally = InHandTally::of(&first);
+    assert_eq!(tally.sensed, 2, "{first:?}");
+    assert!(tally.converged >= 1, "{first:?}");
+    assert!(first.iter().all(|t| !t.converged() || t.held_at_end), "a centred screw is still held: {first:?}");
+    let mut again = empty_world();
+    let second = run_inhand_trials(&mut again, &config, &[3, 6], 2, 5, |_| {}).unwrap();
+    let strip = |ts: &[pinch_sim::world::InHandTrial]| -> Vec<_> {
+        ts.iter()
+            .map(|t| (t.offset_m, t.inhand.as_ref().map(|h| (h.converged, h.steps, h.first_theta_ab_deg))))
+            .collect()
+    };
+    assert_eq!(strip(&first), strip(&second), "the same seed gives the same trials");
+    assert!(run_inhand_trials(&mut again, &config, &[], 1, 0, |_| {}).is_err());
+}

@@ -1,11 +1,15 @@
 //! `pinch sim grasp`: grasp attempts in the simulated cell (paper §III-C, §III-D), with the
-//! sensed outcome scored against the simulator's ground truth.
+//! sensed outcome scored against the simulator's ground truth. `pinch sim inhand`: the in-hand
+//! controller alone, from seeded off-centre pinches in an empty world
+//! ([`pinch_sim::world::inhand_trial`]).
 
 use anyhow::Context;
 use nalgebra::{Isometry3, Translation3, UnitQuaternion};
+use pinch_control::InHandConfig;
 use pinch_control::TactileClosing;
 use pinch_sim::world::{
-    AttemptConfig, AttemptOutcome, AttemptTools, PileSpec, SettleReport, SimWorld, WorldConfig, run_attempt,
+    AttemptConfig, AttemptOutcome, AttemptTools, InHandTally, InHandTrial, InHandTrialConfig, PileSpec, SettleReport,
+    SimWorld, WorldConfig, run_attempt, run_inhand_trials,
 };
 use serde::Serialize;
 use std::collections::BTreeMap;
@@ -22,6 +26,33 @@ pub struct Args {
 enum SimCommand {
     /// Drop a pile into the bowl and run N grasp attempts on it; a grasped object is removed.
     Grasp(GraspArgs),
+    /// Pinch one object off-centre in the air and centre it with the in-hand controller, N times;
+    /// counts convergence, drops and contacts lost from view (no pile, so hundreds of starts run
+    /// in minutes).
+    Inhand(InhandArgs),
+}
+
+#[derive(clap::Args)]
+struct InhandArgs {
+    #[arg(long, default_value_t = 50)]
+    trials: usize,
+    /// Seed of the starts (offsets and turns) and of the sensors' noise.
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// Labels of the objects, taken in turn, comma-separated (default: the pile's screws 3,6,8).
+    #[arg(long, value_delimiter = ',', default_value = "3,6,8")]
+    labels: Vec<u8>,
+    /// Largest offset of the object from the fingertips' midpoint at the start, millimetres.
+    #[arg(long, default_value_t = 6.0)]
+    max_offset_mm: f64,
+    /// In-hand controller constants (TOML, the fields of `InHandConfig`; default: the built-in).
+    #[arg(long)]
+    config: Option<PathBuf>,
+    /// Print one JSON object (the tally per label and every trial) instead of text.
+    #[arg(long)]
+    json: bool,
+    #[arg(long)]
+    calibration: Option<PathBuf>,
 }
 
 #[derive(clap::Args)]
@@ -70,7 +101,115 @@ struct GraspArgs {
 pub fn run(args: Args) -> anyhow::Result<()> {
     match args.command {
         SimCommand::Grasp(args) => grasp(args),
+        SimCommand::Inhand(args) => inhand(args),
     }
+}
+
+#[derive(Serialize)]
+struct InhandReport {
+    seed: u64,
+    max_offset_mm: f64,
+    total: InHandTally,
+    per_label: BTreeMap<u8, InHandTally>,
+    wall_time_s: f64,
+    trials: Vec<InHandTrial>,
+}
+
+fn inhand(args: InhandArgs) -> anyhow::Result<()> {
+    anyhow::ensure!(args.trials > 0, "--trials must be at least 1");
+    anyhow::ensure!(
+        args.max_offset_mm.is_finite() && args.max_offset_mm >= 0.0,
+        "--max-offset-mm: expected a distance ≥ 0, got {}",
+        args.max_offset_mm
+    );
+    for &label in &args.labels {
+        pinch_sim::objects::object(label).with_context(|| format!("--labels: {label}"))?;
+    }
+    let inhand = match &args.config {
+        Some(path) => InHandConfig::from_toml_file(path).context("--config")?,
+        None => InHandConfig::default(),
+    };
+    let calibration = super::calibration_or_default(args.calibration.as_deref(), "--calibration")?;
+    let world_config = WorldConfig { seed: args.seed, pile: PileSpec(Vec::new()), ..WorldConfig::default() };
+    let mut world = SimWorld::empty(world_config, calibration).context("building the empty simulated cell")?;
+    let config = InHandTrialConfig {
+        max_offset_m: args.max_offset_mm * 1e-3,
+        attempt: AttemptConfig { inhand, ..InHandTrialConfig::default().attempt },
+    };
+    let started = Instant::now();
+    let trials = run_inhand_trials(&mut world, &config, &args.labels, args.trials, args.seed, |t| {
+        if !args.json {
+            eprintln!("{}", describe_trial(t));
+        }
+    })?;
+    let mut per_label = BTreeMap::new();
+    for &label in &args.labels {
+        per_label.insert(label, InHandTally::of(trials.iter().filter(|t| t.label == label)));
+    }
+    let report = InhandReport {
+        seed: args.seed,
+        max_offset_mm: args.max_offset_mm,
+        total: InHandTally::of(&trials),
+        per_label,
+        wall_time_s: started.elapsed().as_secs_f64(),
+        trials,
+    };
+    if args.json {
+        println!("{}", serde_json::to_string_pretty(&report)?);
+    } else {
+        print_inhand_report(&report);
+    }
+    Ok(())
+}
+
+fn describe_trial(t: &InHandTrial) -> String {
+    let start = format!(
+        "label {:>2}, offset ({:+.1}, {:+.1}) mm, turn {:+.0}°",
+        t.label,
+        t.offset_m[0] * 1e3,
+        t.offset_m[1] * 1e3,
+        t.turn_deg
+    );
+    let Some(h) = &t.inhand else { return format!("{start}: not sensed after the pinch") };
+    let end = if h.converged {
+        "converged".to_string()
+    } else if t.dropped() {
+        "dropped".to_string()
+    } else if t.unseen() {
+        "lost from view (still pressed into a gel)".to_string()
+    } else if t.at_view_edge() {
+        "stopped at the edge of the view".to_string()
+    } else {
+        h.failure.clone().unwrap_or_default()
+    };
+    format!("{start}: θ_ab {:.1}° → {:.1}° in {} steps, {end}", h.first_theta_ab_deg, h.final_theta_ab_deg, h.steps)
+}
+
+fn print_inhand_report(r: &InhandReport) {
+    let pct = |n: usize, of: usize| if of == 0 { 0.0 } else { 100.0 * n as f64 / of as f64 };
+    println!("in-hand trials, seed {}, offsets up to {:.1} mm ({:.1} s):", r.seed, r.max_offset_mm, r.wall_time_s);
+    println!(
+        "  label  trials  sensed  converged        dropped   lost from view  at view edge  step limit  mean steps"
+    );
+    let rows = r.per_label.iter().map(|(l, t)| (l.to_string(), t)).chain([("all".to_string(), &r.total)]);
+    for (label, t) in rows {
+        println!(
+            "  {label:>5}  {:>6}  {:>6}  {:>4} ({:>5.1} %)  {:>3} ({:>4.1} %)  {:>3} ({:>4.1} %)  {:>3} ({:>4.1} %)  {:>10}  {:>10.1}",
+            t.trials,
+            t.sensed,
+            t.converged,
+            pct(t.converged, t.sensed),
+            t.dropped,
+            pct(t.dropped, t.sensed),
+            t.unseen,
+            pct(t.unseen, t.sensed),
+            t.at_view_edge,
+            pct(t.at_view_edge, t.sensed),
+            t.step_limit,
+            if t.converged == 0 { 0.0 } else { t.converged_steps as f64 / t.converged as f64 },
+        );
+    }
+    println!("  (percentages of the sensed trials)");
 }
 
 #[derive(Serialize)]

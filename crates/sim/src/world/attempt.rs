@@ -18,7 +18,7 @@ use pinch_control::closing::{ClosingOutcome, TactileClosing};
 use pinch_control::grasp::{
     ApproachStage, ApproachStep, BowlRegion, GraspConfig, GraspPlan, approach_waypoints, plan_grasp,
 };
-use pinch_control::inhand::{ContactMeasurement, InHandConfig, InHandController};
+use pinch_control::inhand::{ContactMeasurement, InHandConfig, InHandController, off_apex_rad};
 use pinch_tactile::{Perceiver, Perception, PerceptionConfig};
 use serde::Serialize;
 use std::path::Path;
@@ -79,9 +79,19 @@ impl Default for AttemptConfig {
 pub struct InHandOutcome {
     pub converged: bool,
     pub steps: usize,
+    /// θ_ab at the first step, where the grasp left the object.
+    pub first_theta_ab_deg: f64,
     pub final_theta_ab_deg: f64,
     /// Why it stopped without converging (lost the object, step limit, …).
     pub failure: Option<String>,
+}
+
+impl InHandOutcome {
+    /// The end after `steps` steps, with θ_ab at the first and the last step, degrees; no
+    /// `failure` means converged.
+    fn ended(steps: usize, [first, last]: [f64; 2], failure: Option<String>) -> Self {
+        Self { converged: failure.is_none(), steps, first_theta_ab_deg: first, final_theta_ab_deg: last, failure }
+    }
 }
 
 /// The record of one attempt.
@@ -138,7 +148,7 @@ impl AttemptTools {
     }
 
     /// Perception on one simulated fingertip frame.
-    fn perceive(&self, render: &TactileRender) -> Result<Perception, WorldError> {
+    pub(super) fn perceive(&self, render: &TactileRender) -> Result<Perception, WorldError> {
         self.perceiver.perceive_depth(&render.depth).map_err(|e| WorldError::Config(format!("perception: {e}")))
     }
 }
@@ -159,7 +169,7 @@ fn guarded_move(world: &mut SimWorld, target: &pinch_core::Pose, config: &Attemp
     }
 }
 
-fn set_fingers(world: &mut SimWorld, separation_m: f64, config: &AttemptConfig) -> Result<(), String> {
+pub(super) fn set_fingers(world: &mut SimWorld, separation_m: f64, config: &AttemptConfig) -> Result<(), String> {
     let q = world.gripper().model().facing_posture(separation_m).map_err(|e| e.to_string())?;
     world.set_joint_targets(&q);
     if world.run_until_gripper_settled(config.motion_timeout_s) {
@@ -170,7 +180,7 @@ fn set_fingers(world: &mut SimWorld, separation_m: f64, config: &AttemptConfig) 
 }
 
 /// Closes the fingers until the simulated right fingertip senses a pinch ([`TactileClosing`]).
-fn close_by_touch(
+pub(super) fn close_by_touch(
     world: &mut SimWorld,
     tools: &AttemptTools,
     closing: &TactileClosing,
@@ -207,7 +217,7 @@ fn sense_after_lift(
 }
 
 /// Waits `seconds`, stepping until the world is quiescent (module docs).
-fn wait(world: &mut SimWorld, seconds: f64, config: &AttemptConfig) {
+pub(super) fn wait(world: &mut SimWorld, seconds: f64, config: &AttemptConfig) {
     world.wait_quiescent(seconds, config.quiescent_speed_m_s, config.quiescent_hold_s);
 }
 
@@ -222,41 +232,64 @@ fn cluster_count(tools: &AttemptTools, render: &TactileRender) -> Result<usize, 
     Ok(tools.perceive(render)?.clusters.len())
 }
 
+/// `InHandOutcome::failure` when the controller stopped at the edge of the sensor's view.
+pub const VIEW_EDGE: &str = "stopped rolling: the contact reached the edge of the sensor's view";
+
+/// Ground truth for the debug log: the first held object's centre relative to the fingertips'
+/// midpoint, in the gripper frame G, millimetres.
+fn held_offset_in_g_mm(world: &SimWorld) -> Option<nalgebra::Vector3<f64>> {
+    let held = *world.objects_between_fingertips().first()?;
+    let (r, l) = world.gripper().fingertips_w();
+    let midpoint = 0.5 * (r.translation.vector + l.translation.vector);
+    let g = world.gripper().base_w();
+    let offset = g.rotation.inverse() * (world.object_pose(held).translation.vector - midpoint);
+    Some((offset * 1e3).map(|v| (v * 10.0).round() / 10.0))
+}
+
 /// The in-hand loop on the simulated right sensor: perceive, step the controller, let the
 /// fingers move for one control period, until θ_ab converges or the controller gives up.
-fn run_inhand(world: &mut SimWorld, tools: &AttemptTools, config: &AttemptConfig) -> Result<InHandOutcome, WorldError> {
+pub(super) fn run_inhand(
+    world: &mut SimWorld,
+    tools: &AttemptTools,
+    config: &AttemptConfig,
+) -> Result<InHandOutcome, WorldError> {
     let mut steps = 0;
-    let mut theta = f64::NAN;
+    let (mut first, mut theta) = (f64::NAN, f64::NAN);
     loop {
         let render = world.render_fingertip(0, &config.render)?;
         let m = measurement(tools, &render)?;
-        match tools.controller.step(&world.gripper().joints(), m.as_ref()) {
-            Ok(step) => {
-                theta = step.theta_ab_rad.to_degrees();
-                if step.converged {
-                    return Ok(InHandOutcome { converged: true, steps, final_theta_ab_deg: theta, failure: None });
-                }
-                if steps >= config.inhand.max_steps {
-                    return Ok(InHandOutcome {
-                        converged: false,
-                        steps,
-                        final_theta_ab_deg: theta,
-                        failure: Some(format!("no convergence after {steps} steps")),
-                    });
-                }
-                world.set_joint_targets(&step.targets);
-                world.run_for(config.inhand.dt_s);
-                steps += 1;
-            }
-            Err(e) => {
-                return Ok(InHandOutcome {
-                    converged: false,
-                    steps,
-                    final_theta_ab_deg: theta,
-                    failure: Some(e.to_string()),
-                });
-            }
+        let step = match tools.controller.step(&world.gripper().joints(), m.as_ref()) {
+            Ok(step) => step,
+            Err(e) => return Ok(InHandOutcome::ended(steps, [first, theta], Some(e.to_string()))),
+        };
+        theta = step.theta_ab_rad.to_degrees();
+        if steps == 0 {
+            first = theta;
         }
+        tracing::debug!(
+            step = steps,
+            theta_ab_deg = theta,
+            deformation_error_mm = step.deformation_error_m * 1e3,
+            contact_off_apex_deg = m.map_or(f64::NAN, |m| off_apex_rad(&m.p_obj_tip_m).to_degrees()),
+            gel_force_n = world.gel_force_n(),
+            contact_tip_mm = ?m.map(|m| (m.p_obj_tip_m.coords * 1e3).map(|v| v.round())),
+            held_in_g_mm = ?held_offset_in_g_mm(world),
+            limit_touched = step.limit_touched,
+            "in-hand control step"
+        );
+        let end = |failure| Ok(InHandOutcome::ended(steps, [first, theta], failure));
+        if step.converged {
+            return end(None);
+        }
+        if step.at_view_edge {
+            return end(Some(VIEW_EDGE.into()));
+        }
+        if steps >= config.inhand.max_steps {
+            return end(Some(format!("no convergence after {steps} steps")));
+        }
+        world.set_joint_targets(&step.targets);
+        world.run_for(config.inhand.dt_s);
+        steps += 1;
     }
 }
 
