@@ -34,8 +34,14 @@
 //! turned under a screw that stayed where it was, the contact walked from 20° off the apex to
 //! 45–61°, and perception lost it, the screw still pressed into the gel. Stopping at 40° lost
 //! none and stopped 9 starts at the edge (51 converged instead of 54: three that would have
-//! come back); 35°: 0 lost, 11 stopped; 45°: 2 lost, 7 stopped; 50°: 3 lost, 6 stopped. The
-//! pipeline classifies an object stopped at the edge as held, as it does after `max_steps`.
+//! come back); 35°: 0 lost, 11 stopped; 45°: 2 lost, 7 stopped; 50°: 3 lost, 6 stopped (seed
+//! 3: 4 lost without it; at 40° none, with 49 converged instead of 56). The pipeline classifies
+//! an object stopped at the edge as held, as it does after `max_steps`. It stays off by default:
+//! in `pinch demo --attempts 30` (seeds 0 and 2, `[inhand] view_edge_rad = 0.698`) it cut the
+//! objects lost in control from 5 to 1, but a grasp out of the pile often leaves the contact
+//! 30–40° off the apex, so 20 of 60 attempts stopped after 1–3 steps, and the classifier named
+//! only 2 of the 10 single objects stopped uncentred; success 19 of 60 (both fingertips)
+//! against 21 without it, 16 against 13 on the right fingertip alone.
 
 use nalgebra::{Matrix3x4, Matrix4, Point3, SMatrix, Vector3, Vector4};
 use pinch_core::{DeviceError, GripperJoints};
