@@ -64,7 +64,7 @@ use std::fmt;
 use std::str::FromStr;
 use thiserror::Error;
 
-pub use attempt::{AttemptConfig, AttemptOutcome, AttemptTools, InHandOutcome, run_attempt};
+pub use attempt::{AttemptConfig, AttemptOutcome, AttemptTools, InHandEnd, InHandOutcome, run_attempt};
 pub use devices::{SimArm, SimCell, SimClock, SimDepthCamera, SimGripper, SimGroundTruth, SimTactileSensor};
 pub use inhand_trial::{InHandTally, InHandTrial, InHandTrialConfig, run_inhand_trials};
 

@@ -74,10 +74,23 @@ impl Default for AttemptConfig {
     }
 }
 
+/// Why the in-hand control ended.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum InHandEnd {
+    Converged,
+    /// The contact estimate passed `InHandConfig::view_edge_rad`.
+    AtViewEdge,
+    StepLimit,
+    /// Perception saw no contact, or the controller refused its input.
+    Lost,
+}
+
 /// How the in-hand control ended.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct InHandOutcome {
     pub converged: bool,
+    pub end: InHandEnd,
     pub steps: usize,
     /// θ_ab at the first step, where the grasp left the object.
     pub first_theta_ab_deg: f64,
@@ -87,10 +100,10 @@ pub struct InHandOutcome {
 }
 
 impl InHandOutcome {
-    /// The end after `steps` steps, with θ_ab at the first and the last step, degrees; no
-    /// `failure` means converged.
-    fn ended(steps: usize, [first, last]: [f64; 2], failure: Option<String>) -> Self {
-        Self { converged: failure.is_none(), steps, first_theta_ab_deg: first, final_theta_ab_deg: last, failure }
+    /// The end after `steps` steps, with θ_ab at the first and the last step, degrees.
+    fn ended(end: InHandEnd, steps: usize, [first, last]: [f64; 2], failure: Option<String>) -> Self {
+        let converged = end == InHandEnd::Converged;
+        Self { converged, end, steps, first_theta_ab_deg: first, final_theta_ab_deg: last, failure }
     }
 }
 
@@ -232,9 +245,6 @@ fn cluster_count(tools: &AttemptTools, render: &TactileRender) -> Result<usize, 
     Ok(tools.perceive(render)?.clusters.len())
 }
 
-/// `InHandOutcome::failure` when the controller stopped at the edge of the sensor's view.
-pub const VIEW_EDGE: &str = "stopped rolling: the contact reached the edge of the sensor's view";
-
 /// Ground truth for the debug log: the first held object's centre relative to the fingertips'
 /// midpoint, in the gripper frame G, millimetres.
 fn held_offset_in_g_mm(world: &SimWorld) -> Option<nalgebra::Vector3<f64>> {
@@ -260,7 +270,7 @@ pub(super) fn run_inhand(
         let m = measurement(tools, &render)?;
         let step = match tools.controller.step(&world.gripper().joints(), m.as_ref()) {
             Ok(step) => step,
-            Err(e) => return Ok(InHandOutcome::ended(steps, [first, theta], Some(e.to_string()))),
+            Err(e) => return Ok(InHandOutcome::ended(InHandEnd::Lost, steps, [first, theta], Some(e.to_string()))),
         };
         theta = step.theta_ab_rad.to_degrees();
         if steps == 0 {
@@ -277,15 +287,15 @@ pub(super) fn run_inhand(
             limit_touched = step.limit_touched,
             "in-hand control step"
         );
-        let end = |failure| Ok(InHandOutcome::ended(steps, [first, theta], failure));
+        let end = |end, failure| Ok(InHandOutcome::ended(end, steps, [first, theta], failure));
         if step.converged {
-            return end(None);
+            return end(InHandEnd::Converged, None);
         }
         if step.at_view_edge {
-            return end(Some(VIEW_EDGE.into()));
+            return end(InHandEnd::AtViewEdge, Some("the contact reached the edge of the sensor's view".into()));
         }
         if steps >= config.inhand.max_steps {
-            return end(Some(format!("no convergence after {steps} steps")));
+            return end(InHandEnd::StepLimit, Some(format!("no convergence after {steps} steps")));
         }
         world.set_joint_targets(&step.targets);
         world.run_for(config.inhand.dt_s);

@@ -22,7 +22,7 @@
 //! sensed; the screws, the pile's objects and the default, are held.
 
 use super::attempt::{
-    AttemptConfig, AttemptTools, InHandOutcome, VIEW_EDGE, close_by_touch, run_inhand, set_fingers, wait,
+    AttemptConfig, AttemptTools, InHandEnd, InHandOutcome, close_by_touch, run_inhand, set_fingers, wait,
 };
 use super::{SimWorld, WorldError};
 use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
@@ -65,36 +65,31 @@ pub struct InHandTrial {
 
 impl InHandTrial {
     pub fn converged(&self) -> bool {
-        self.inhand.as_ref().is_some_and(|o| o.converged)
+        self.ended(InHandEnd::Converged)
     }
 
     /// The controller lost the contact and the object had fallen from the fingertips.
     pub fn dropped(&self) -> bool {
-        self.lost() && !self.held_at_end
+        self.ended(InHandEnd::Lost) && !self.held_at_end
     }
 
     /// The controller lost the contact while the object was still pressed into a gel.
     pub fn unseen(&self) -> bool {
-        self.lost() && self.held_at_end
+        self.ended(InHandEnd::Lost) && self.held_at_end
     }
 
     /// The controller stopped rolling with the contact at the edge of the sensor's view
     /// ([`pinch_control::InHandConfig::view_edge_rad`]).
     pub fn at_view_edge(&self) -> bool {
-        self.failure() == Some(VIEW_EDGE)
+        self.ended(InHandEnd::AtViewEdge)
     }
 
-    /// The controller ran out of steps.
     pub fn step_limit(&self) -> bool {
-        self.failure().is_some_and(|f| f.starts_with("no convergence"))
+        self.ended(InHandEnd::StepLimit)
     }
 
-    fn lost(&self) -> bool {
-        self.failure().is_some() && !self.at_view_edge() && !self.step_limit()
-    }
-
-    fn failure(&self) -> Option<&str> {
-        self.inhand.as_ref().and_then(|o| o.failure.as_deref())
+    fn ended(&self, end: InHandEnd) -> bool {
+        self.inhand.as_ref().is_some_and(|o| o.end == end)
     }
 }
 
