@@ -440,19 +440,17 @@ impl Pipeline {
                         format!("centred: θ_ab = {:.2}° after {steps} steps", step.theta_ab_rad.to_degrees()),
                     );
                 }
-                Ok(step) if step.at_view_edge => {
+                Ok(step) if step.at_view_edge || steps == self.algorithms.controller.config().max_steps => {
                     scratch.control_steps = Some(steps);
-                    return go(
-                        State::Classification,
+                    let why = if step.at_view_edge {
                         format!(
-                            "the contact reached the edge of the sensor's view after {steps} steps (θ_ab = {:.1}°); classifying as held",
+                            "the contact reached the edge of the sensor's view after {steps} steps (θ_ab = {:.1}°)",
                             step.theta_ab_rad.to_degrees()
-                        ),
-                    );
-                }
-                Ok(_) if steps == self.algorithms.controller.config().max_steps => {
-                    scratch.control_steps = Some(steps);
-                    return go(State::Classification, format!("not centred within {steps} steps; classifying as held"));
+                        )
+                    } else {
+                        format!("not centred within {steps} steps")
+                    };
+                    return go(State::Classification, format!("{why}; classifying as held"));
                 }
                 Ok(step) => {
                     tracing::debug!(

@@ -283,6 +283,12 @@ impl GripperBody {
         (g * tips.right, g * tips.left)
     }
 
+    /// The point halfway between the two fingertip centres, in `W`: where a pinched object sits.
+    pub fn fingertip_midpoint_w(&self) -> Vector3<f64> {
+        let (right, left) = self.fingertips_w();
+        0.5 * (right.translation.vector + left.translation.vector)
+    }
+
     /// The lowest z any part of the gripper's fingers reaches (a bound: fingertip spheres and
     /// the fingertips hang lowest in every posture the attempt uses), metres.
     pub fn lowest_z(&self) -> f64 {

@@ -25,8 +25,7 @@ fn close(world: &mut SimWorld, separation_m: f64) {
 }
 
 fn midpoint(world: &SimWorld) -> Vector3<f64> {
-    let (r, l) = world.gripper().fingertips_w();
-    0.5 * (r.translation.vector + l.translation.vector)
+    world.gripper().fingertip_midpoint_w()
 }
 
 fn clusters(world: &SimWorld, side: usize) -> usize {
@@ -88,7 +87,7 @@ fn in_hand_trials_start_where_placed_centre_the_screw_and_repeat_with_the_seed()
     let second = run_inhand_trials(&mut again, &config, &[3, 6], 2, 5, |_| {}).unwrap();
     let strip = |ts: &[pinch_sim::world::InHandTrial]| -> Vec<_> {
         ts.iter()
-            .map(|t| (t.offset_m, t.inhand.as_ref().map(|h| (h.converged, h.steps, h.first_theta_ab_deg))))
+            .map(|t| (t.offset_m, t.inhand.as_ref().map(|h| (h.converged(), h.steps, h.first_theta_ab_deg))))
             .collect()
     };
     assert_eq!(strip(&first), strip(&second), "the same seed gives the same trials");

@@ -171,7 +171,7 @@ fn describe_trial(t: &InHandTrial) -> String {
         t.turn_deg
     );
     let Some(h) = &t.inhand else { return format!("{start}: not sensed after the pinch") };
-    let end = if h.converged {
+    let end = if h.converged() {
         "converged".to_string()
     } else if t.dropped() {
         "dropped".to_string()
@@ -326,7 +326,7 @@ fn grasp(args: GraspArgs) -> anyhow::Result<()> {
                 outcome.truth_labels,
                 outcome.inhand.as_ref().map_or(String::new(), |h| format!(
                     ", in-hand {} in {} steps",
-                    if h.converged { "converged" } else { "failed" },
+                    if h.converged() { "converged" } else { "failed" },
                     h.steps
                 )),
                 outcome.wall_time_s
@@ -378,7 +378,7 @@ fn summarise(
         })
         .collect();
     let inhand: Vec<_> = outcomes.iter().filter_map(|o| o.inhand.as_ref()).collect();
-    let converged: Vec<_> = inhand.iter().filter(|h| h.converged).collect();
+    let converged: Vec<_> = inhand.iter().filter(|h| h.converged()).collect();
     let mut walls: Vec<f64> = outcomes.iter().map(|o| o.wall_time_s).collect();
     walls.sort_by(f64::total_cmp);
     Report {

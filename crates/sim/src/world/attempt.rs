@@ -89,7 +89,6 @@ pub enum InHandEnd {
 /// How the in-hand control ended.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct InHandOutcome {
-    pub converged: bool,
     pub end: InHandEnd,
     pub steps: usize,
     /// θ_ab at the first step, where the grasp left the object.
@@ -102,8 +101,11 @@ pub struct InHandOutcome {
 impl InHandOutcome {
     /// The end after `steps` steps, with θ_ab at the first and the last step, degrees.
     fn ended(end: InHandEnd, steps: usize, [first, last]: [f64; 2], failure: Option<String>) -> Self {
-        let converged = end == InHandEnd::Converged;
-        Self { converged, end, steps, first_theta_ab_deg: first, final_theta_ab_deg: last, failure }
+        Self { end, steps, first_theta_ab_deg: first, final_theta_ab_deg: last, failure }
+    }
+
+    pub fn converged(&self) -> bool {
+        self.end == InHandEnd::Converged
     }
 }
 
@@ -249,10 +251,9 @@ fn cluster_count(tools: &AttemptTools, render: &TactileRender) -> Result<usize, 
 /// midpoint, in the gripper frame G, millimetres.
 fn held_offset_in_g_mm(world: &SimWorld) -> Option<nalgebra::Vector3<f64>> {
     let held = *world.objects_between_fingertips().first()?;
-    let (r, l) = world.gripper().fingertips_w();
-    let midpoint = 0.5 * (r.translation.vector + l.translation.vector);
     let g = world.gripper().base_w();
-    let offset = g.rotation.inverse() * (world.object_pose(held).translation.vector - midpoint);
+    let offset =
+        g.rotation.inverse() * (world.object_pose(held).translation.vector - world.gripper().fingertip_midpoint_w());
     Some((offset * 1e3).map(|v| (v * 10.0).round() / 10.0))
 }
 

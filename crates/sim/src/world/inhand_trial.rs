@@ -144,9 +144,7 @@ fn run_trial(
     let offset_m = [radius * direction.cos(), radius * direction.sin()];
     let turn = rng.random_range(-std::f64::consts::PI..std::f64::consts::PI);
     let g = world.gripper().base_w();
-    let (right, left) = world.gripper().fingertips_w();
-    let midpoint = 0.5 * (right.translation.vector + left.translation.vector);
-    let at = midpoint + g.rotation * Vector3::new(offset_m[0], 0.0, offset_m[1]);
+    let at = world.gripper().fingertip_midpoint_w() + g.rotation * Vector3::new(offset_m[0], 0.0, offset_m[1]);
     let rotation = g.rotation * UnitQuaternion::from_axis_angle(&Vector3::y_axis(), turn);
     let object = world.add_object(label, &Isometry3::from_parts(Translation3::from(at), rotation))?;
     world.set_object_weightless(object, true);
@@ -191,7 +189,7 @@ impl InHandTally {
             t.unseen += usize::from(trial.unseen());
             t.at_view_edge += usize::from(trial.at_view_edge());
             t.step_limit += usize::from(trial.step_limit());
-            t.converged_steps += trial.inhand.as_ref().filter(|o| o.converged).map_or(0, |o| o.steps);
+            t.converged_steps += trial.inhand.as_ref().filter(|o| o.converged()).map_or(0, |o| o.steps);
             t
         })
     }
