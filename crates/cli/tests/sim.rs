@@ -57,8 +57,21 @@ fn inhand_trials_report_a_tally_per_label_and_refuse_bad_input() {
     let dir = tempfile::tempdir().unwrap();
     let config = dir.path().join("edge.toml");
     std::fs::write(&config, "view_edge_rad = 0.7\n").unwrap();
-    let out =
-        pinch(&["sim", "inhand", "--trials", "2", "--labels", "6,8", "--json", "--config", config.to_str().unwrap()]);
+    let data = dir.path().join("inhand-data");
+    let (config_arg, data_arg) = (config.to_str().unwrap(), data.to_str().unwrap());
+    let out = pinch(&[
+        "sim",
+        "inhand",
+        "--trials",
+        "2",
+        "--labels",
+        "6,8",
+        "--json",
+        "--config",
+        config_arg,
+        "--dataset",
+        data_arg,
+    ]);
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     let report: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
     assert_eq!(report["total"]["trials"], 2);
@@ -68,10 +81,26 @@ fn inhand_trials_report_a_tally_per_label_and_refuse_bad_input() {
     let ends = ["converged", "dropped", "unseen", "at_view_edge", "step_limit"];
     let ended: u64 = ends.iter().map(|k| report["total"][k].as_u64().unwrap()).sum();
     assert_eq!(ended, sensed, "every sensed trial ends one way: {report}");
+    // One press per trial that ended holding and seeing its screw, labelled by it.
+    let kept: Vec<u64> = report["trials"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter(|t| t["held_at_end"] == true && !t["inhand"].is_null() && t["inhand"]["end"] != "lost")
+        .map(|t| t["label"].as_u64().unwrap())
+        .collect();
+    let manifest: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(data.join("manifest.json")).unwrap()).unwrap();
+    let labels: Vec<u64> =
+        manifest["presses"].as_array().unwrap().iter().map(|p| p["label"].as_u64().unwrap()).collect();
+    assert_eq!(labels, kept, "{manifest}");
+    let stats = pinch(&["dataset", "stats", data_arg]);
+    assert!(stats.status.success(), "{}", String::from_utf8_lossy(&stats.stderr));
 
     let err = |args: &[&str]| String::from_utf8_lossy(&pinch(args).stderr).into_owned();
     assert!(err(&["sim", "inhand", "--labels", "3,42"]).contains("--labels"));
     assert!(err(&["sim", "inhand", "--max-offset-mm=-1"]).contains("--max-offset-mm"));
+    assert!(err(&["sim", "inhand", "--dataset", data_arg]).contains("already exists"));
     std::fs::write(&config, "view_edge_rad = 3.0\n").unwrap();
     assert!(err(&["sim", "inhand", "--config", config.to_str().unwrap()]).contains("view_edge_rad"));
 }

@@ -15,7 +15,7 @@ use pinch_core::RadialDepth;
 use pinch_core::dataset::{
     DatasetError, DatasetLayout, FORMAT, Manifest, PLANE_LABEL, PressEntry, PressMeta, TWO_SCREWS_LABEL,
 };
-use pinch_tactile::sensor::{Calibration, SensorError, deformation, read_depth_png_um};
+use pinch_tactile::sensor::{Calibration, SensorError, deepest_deformation_m, read_depth_png_um};
 use std::collections::BTreeMap;
 use std::ops::Range;
 use std::path::{Path, PathBuf};
@@ -120,8 +120,7 @@ pub fn harvest_run(
 fn deepest_indentation_m(depth_png: &Path, calib: &Calibration, reference: &RadialDepth) -> Result<f64, HarvestError> {
     let depth = read_depth_png_um(depth_png)?;
     calib.check_size(depth.width(), depth.height(), &depth_png.display().to_string())?;
-    let deepest = deformation(&depth, reference)?.into_iter().filter(|d| d.is_finite()).fold(0.0f32, f32::max);
-    Ok(f64::from(deepest))
+    Ok(deepest_deformation_m(&depth, reference)?)
 }
 
 fn write_dataset(

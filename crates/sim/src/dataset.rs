@@ -19,7 +19,7 @@ use crate::tactile::{
 };
 use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
 use pinch_core::dataset::{DatasetError, DatasetLayout, FORMAT, Manifest, PressEntry, PressMeta};
-use pinch_tactile::sensor::{Calibration, SensorError, write_depth_png_um, write_rgb_png};
+use pinch_tactile::sensor::{Calibration, SensorError, deepest_deformation_m, write_depth_png_um, write_rgb_png};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use std::path::Path;
@@ -324,4 +324,75 @@ pub fn generate(
         progress(i + 1, plans.len());
     }
     Ok(GenerateSummary { presses: plans.len(), reused })
+}
+
+/// Writes frames captured one press at a time, such as the end frames of in-hand trials
+/// ([`crate::world::run_inhand_trials`]), as a new dataset in DESIGN.md's layout: one frame per
+/// sensor and press, labelled by the one object held. The manifest is written by
+/// [`Self::finish`] only, so a folder whose writing stopped midway never loads as a dataset;
+/// inside [`pinch_core::fs::build_folder`] the result is a whole dataset or no folder at all.
+pub struct CapturedPressWriter {
+    layout: DatasetLayout,
+    reference: pinch_core::RadialDepth,
+    presses: Vec<PressEntry>,
+}
+
+impl CapturedPressWriter {
+    /// Starts a dataset in `dir` (an empty folder) of frames taken with `calib`.
+    pub fn create(dir: &Path, calib: &Calibration) -> Result<Self, DatasetGenError> {
+        let calib_path = dir.join("calibration.toml");
+        pinch_core::fs::write_atomic(&calib_path, calib.to_toml_string().as_bytes())
+            .map_err(|source| DatasetGenError::Io { path: calib_path.display().to_string(), source })?;
+        Ok(Self { layout: DatasetLayout::new(dir), reference: calib.reference_depth(), presses: Vec::new() })
+    }
+
+    /// Adds one press: the right and left frames of `object_label` held alone.
+    pub fn add(
+        &mut self,
+        id: &str,
+        object_label: u8,
+        seed: u64,
+        frames: &[TactileRender; 2],
+    ) -> Result<(), DatasetGenError> {
+        if self.presses.iter().any(|p| p.id == id) {
+            return Err(DatasetGenError::Spec(format!("press id `{id}` is used twice")));
+        }
+        let dir = self.layout.press_dir(id);
+        std::fs::create_dir_all(&dir)
+            .map_err(|source| DatasetGenError::Io { path: dir.display().to_string(), source })?;
+        let mut indentation_m = 0.0f64;
+        for (sensor, frame) in ["right", "left"].into_iter().zip(frames) {
+            write_rgb_png(&self.layout.rgb(id, sensor, 0), &frame.rgb)?;
+            write_depth_png_um(&self.layout.depth(id, sensor, 0), &frame.depth)?;
+            indentation_m = indentation_m.max(deepest_deformation_m(&frame.depth, &self.reference)?);
+        }
+        let meta = PressMeta {
+            id: id.to_owned(),
+            label: object_label,
+            object_labels: vec![object_label],
+            frames: 1,
+            press_depths_m: vec![indentation_m],
+            seed,
+        };
+        self.layout.finish_press(&meta)?;
+        self.presses.push(PressEntry { id: meta.id, label: meta.label, frames: 1 });
+        Ok(())
+    }
+
+    pub fn presses(&self) -> usize {
+        self.presses.len()
+    }
+
+    /// Writes the manifest, with `provenance` (what made the frames), and returns the press count.
+    pub fn finish(self, provenance: Vec<(String, String)>) -> Result<usize, DatasetGenError> {
+        let count = self.presses.len();
+        self.layout.write_manifest(&Manifest {
+            format: FORMAT.into(),
+            calibration: "calibration.toml".into(),
+            sensors: vec!["right".into(), "left".into()],
+            presses: self.presses,
+            provenance,
+        })?;
+        Ok(count)
+    }
 }

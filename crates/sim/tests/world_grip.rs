@@ -66,30 +66,63 @@ fn closing_on_nothing_senses_nothing() {
     assert_eq!(clusters(&world, 1), 0);
 }
 
+/// A callback for trials that keeps nothing.
+fn ignore(_: &mut pinch_sim::world::InHandTrial) -> Result<(), pinch_sim::world::WorldError> {
+    Ok(())
+}
+
 #[test]
 fn in_hand_trials_start_where_placed_centre_the_screw_and_repeat_with_the_seed() {
+    use pinch_core::dataset::DatasetLayout;
+    use pinch_sim::dataset::CapturedPressWriter;
     use pinch_sim::world::{InHandTally, InHandTrialConfig, run_inhand_trials};
     let centred = InHandTrialConfig { max_offset_m: 0.0, ..InHandTrialConfig::default() };
     // A short screw placed on the fingertips' axis starts near centred (its head, pressed in
     // deeper than its shank, pulls the contact estimate a little off the axis).
-    let on_axis = run_inhand_trials(&mut empty_world(), &centred, &[6], 1, 5, |_| {}).unwrap();
+    let on_axis = run_inhand_trials(&mut empty_world(), &centred, &[6], 1, 5, ignore).unwrap();
     let h = on_axis[0].inhand.as_ref().expect("the pinched screw is sensed");
     assert!(h.first_theta_ab_deg < 12.0, "placed on the fingertips' axis, θ_ab starts at {:.1}°", h.first_theta_ab_deg);
     assert!(on_axis[0].converged(), "{on_axis:?}");
+    assert!(on_axis[0].end_frames.is_none(), "frames are kept only when asked for");
 
-    let config = InHandTrialConfig::default();
-    let first = run_inhand_trials(&mut empty_world(), &config, &[3, 6], 2, 5, |_| {}).unwrap();
+    // The end frames of the held screws, written as a dataset as they come.
+    let dir = tempfile::tempdir().unwrap();
+    let calib = Calibration::densetact_default();
+    let mut writer = CapturedPressWriter::create(dir.path(), &calib).unwrap();
+    let keeping = InHandTrialConfig { keep_end_frames: true, ..InHandTrialConfig::default() };
+    let mut index = 0;
+    let first = run_inhand_trials(&mut empty_world(), &keeping, &[3, 6], 2, 5, |t| {
+        if let Some(frames) = t.end_frames.take() {
+            writer.add(&format!("trial{index}"), t.label, index, &frames).unwrap();
+        }
+        index += 1;
+        Ok::<_, pinch_sim::world::WorldError>(())
+    })
+    .unwrap();
     let tally = InHandTally::of(&first);
     assert_eq!(tally.sensed, 2, "{first:?}");
     assert!(tally.converged >= 1, "{first:?}");
     assert!(first.iter().all(|t| !t.converged() || t.held_at_end), "a centred screw is still held: {first:?}");
+    let held: Vec<u8> =
+        first.iter().filter(|t| t.held_at_end && t.inhand.is_some() && !t.unseen()).map(|t| t.label).collect();
+    assert_eq!(writer.presses(), held.len());
+    writer.finish(vec![("generator".into(), "test".into())]).unwrap();
+    let layout = DatasetLayout::new(dir.path());
+    let manifest = layout.read_manifest().unwrap();
+    assert_eq!(manifest.presses.iter().map(|p| p.label).collect::<Vec<_>>(), held);
+    assert!(layout.check_files(&manifest).is_empty(), "{:?}", layout.check_files(&manifest));
+    let pressed = layout.read_press(&manifest.presses[0].id).unwrap();
+    assert!(pressed.press_depths_m[0] > 0.001, "a held screw dents the gel: {pressed:?}");
+
+    // Rendering the end frames leaves the sensors' noise stream alone: the same seed gives the
+    // same trials with and without them.
     let mut again = empty_world();
-    let second = run_inhand_trials(&mut again, &config, &[3, 6], 2, 5, |_| {}).unwrap();
+    let second = run_inhand_trials(&mut again, &InHandTrialConfig::default(), &[3, 6], 2, 5, ignore).unwrap();
     let strip = |ts: &[pinch_sim::world::InHandTrial]| -> Vec<_> {
         ts.iter()
             .map(|t| (t.offset_m, t.inhand.as_ref().map(|h| (h.converged(), h.steps, h.first_theta_ab_deg))))
             .collect()
     };
     assert_eq!(strip(&first), strip(&second), "the same seed gives the same trials");
-    assert!(run_inhand_trials(&mut again, &config, &[], 1, 0, |_| {}).is_err());
+    assert!(run_inhand_trials(&mut again, &InHandTrialConfig::default(), &[], 1, 0, ignore).is_err());
 }

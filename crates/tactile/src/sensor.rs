@@ -638,6 +638,13 @@ pub fn deformation(depth: &RadialDepth, reference: &RadialDepth) -> Result<Vec<f
     Ok(reference.r_m().iter().zip(depth.r_m()).map(|(r0, r)| r0 - r).collect())
 }
 
+/// The deepest indentation of the gel in a frame, metres (0 where nothing presses it): how far
+/// a press went in, as a dataset's `press_depths_m` records it.
+pub fn deepest_deformation_m(depth: &RadialDepth, reference: &RadialDepth) -> Result<f64, SensorError> {
+    let deepest = deformation(depth, reference)?.into_iter().filter(|d| d.is_finite()).fold(0.0f32, f32::max);
+    Ok(f64::from(deepest))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

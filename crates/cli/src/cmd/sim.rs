@@ -7,6 +7,7 @@ use anyhow::Context;
 use nalgebra::{Isometry3, Translation3, UnitQuaternion};
 use pinch_control::InHandConfig;
 use pinch_control::TactileClosing;
+use pinch_sim::dataset::CapturedPressWriter;
 use pinch_sim::world::{
     AttemptConfig, AttemptOutcome, AttemptTools, InHandTally, InHandTrial, InHandTrialConfig, PileSpec, SettleReport,
     SimWorld, WorldConfig, run_attempt, run_inhand_trials,
@@ -53,6 +54,11 @@ struct InhandArgs {
     json: bool,
     #[arg(long)]
     calibration: Option<PathBuf>,
+    /// Write both fingertips' frames where each trial ended with its object held (the frames
+    /// the pipeline classifies) as a new dataset in DIR, one press per trial labelled by its
+    /// object: in-hand training data for `pinch train` (merge it with `pinch dataset merge`).
+    #[arg(long)]
+    dataset: Option<PathBuf>,
 }
 
 #[derive(clap::Args)]
@@ -129,19 +135,47 @@ fn inhand(args: InhandArgs) -> anyhow::Result<()> {
         Some(path) => InHandConfig::from_toml_file(path).context("--config")?,
         None => InHandConfig::default(),
     };
+    if let Some(dir) = &args.dataset {
+        anyhow::ensure!(!dir.exists(), "--dataset {}: already exists; write into a new folder", dir.display());
+    }
     let calibration = super::calibration_or_default(args.calibration.as_deref(), "--calibration")?;
     let world_config = WorldConfig { seed: args.seed, pile: PileSpec(Vec::new()), ..WorldConfig::default() };
-    let mut world = SimWorld::empty(world_config, calibration).context("building the empty simulated cell")?;
+    let mut world = SimWorld::empty(world_config, calibration.clone()).context("building the empty simulated cell")?;
     let config = InHandTrialConfig {
         max_offset_m: args.max_offset_mm * 1e-3,
         attempt: AttemptConfig { inhand, ..InHandTrialConfig::default().attempt },
+        keep_end_frames: args.dataset.is_some(),
     };
     let started = Instant::now();
-    let trials = run_inhand_trials(&mut world, &config, &args.labels, args.trials, args.seed, |t| {
+    let describe = |t: &InHandTrial| {
         if !args.json {
             eprintln!("{}", describe_trial(t));
         }
-    })?;
+    };
+    let trials = match &args.dataset {
+        None => run_inhand_trials(&mut world, &config, &args.labels, args.trials, args.seed, |t| {
+            describe(t);
+            Ok::<_, anyhow::Error>(())
+        })?,
+        Some(dir) => {
+            let io = |path: PathBuf, e: std::io::Error| anyhow::anyhow!("--dataset {}: {e}", path.display());
+            let (trials, presses) = pinch_core::fs::build_folder(dir, io, |partial| {
+                let mut writer = CapturedPressWriter::create(partial, &calibration)?;
+                let mut index = 0u64;
+                let trials = run_inhand_trials(&mut world, &config, &args.labels, args.trials, args.seed, |t| {
+                    describe(t);
+                    if let Some(frames) = t.end_frames.take() {
+                        writer.add(&format!("inhand_s{}_{index:04}", args.seed), t.label, index, &frames)?;
+                    }
+                    index += 1;
+                    Ok::<_, anyhow::Error>(())
+                })?;
+                Ok((trials, writer.finish(dataset_provenance(&args))?))
+            })?;
+            eprintln!("{presses} presses (trials that ended holding their object) in {}", dir.display());
+            trials
+        }
+    };
     let mut per_label = BTreeMap::new();
     for &label in &args.labels {
         per_label.insert(label, InHandTally::of(trials.iter().filter(|t| t.label == label)));
@@ -160,6 +194,23 @@ fn inhand(args: InhandArgs) -> anyhow::Result<()> {
         print_inhand_report(&report);
     }
     Ok(())
+}
+
+/// What made an in-hand dataset, for its manifest.
+fn dataset_provenance(args: &InhandArgs) -> Vec<(String, String)> {
+    let labels: Vec<String> = args.labels.iter().map(u8::to_string).collect();
+    let config = args.config.as_ref().map_or("built-in".to_string(), |p| p.display().to_string());
+    [
+        ("generator", "pinch sim inhand".to_string()),
+        ("seed", args.seed.to_string()),
+        ("trials", args.trials.to_string()),
+        ("labels", labels.join(",")),
+        ("max_offset_mm", args.max_offset_mm.to_string()),
+        ("inhand_config", config),
+    ]
+    .into_iter()
+    .map(|(k, v)| (k.to_string(), v))
+    .collect()
 }
 
 fn describe_trial(t: &InHandTrial) -> String {

@@ -25,6 +25,7 @@ use super::attempt::{
     AttemptConfig, AttemptTools, InHandEnd, InHandOutcome, close_by_touch, run_inhand, set_fingers, wait,
 };
 use super::{SimWorld, WorldError};
+use crate::tactile::TactileRender;
 use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -40,11 +41,20 @@ pub struct InHandTrialConfig {
     pub max_offset_m: f64,
     /// Closing, perception, rendering and the controller: the same as a grasp attempt's.
     pub attempt: AttemptConfig,
+    /// Render both fingertips once more where a trial ends with its object held (converged, at
+    /// the view edge or at the step limit) and keep the frames in [`InHandTrial::end_frames`]:
+    /// the frames the pipeline would classify, labelled by the one object placed, which is
+    /// in-hand training data for the classifier (`pinch sim inhand --dataset DIR`).
+    pub keep_end_frames: bool,
 }
 
 impl Default for InHandTrialConfig {
     fn default() -> Self {
-        Self { max_offset_m: 0.006, attempt: AttemptConfig { closing: None, ..AttemptConfig::default() } }
+        Self {
+            max_offset_m: 0.006,
+            attempt: AttemptConfig { closing: None, ..AttemptConfig::default() },
+            keep_end_frames: false,
+        }
     }
 }
 
@@ -61,6 +71,10 @@ pub struct InHandTrial {
     pub inhand: Option<InHandOutcome>,
     /// Ground truth at the end: the object is still pressed into a gel.
     pub held_at_end: bool,
+    /// The right and left fingertips' frames at the end, with
+    /// [`InHandTrialConfig::keep_end_frames`], when the object ended held and seen.
+    #[serde(skip)]
+    pub end_frames: Option<Box<[TactileRender; 2]>>,
 }
 
 impl InHandTrial {
@@ -94,33 +108,35 @@ impl InHandTrial {
 }
 
 /// Runs `trials` trials, cycling through `labels`, on a world without a pile. The same seed
-/// gives the same starts and, the physics being deterministic, the same outcomes.
-pub fn run_inhand_trials(
+/// gives the same starts and, the physics being deterministic, the same outcomes. `each` sees
+/// every trial as it ends, and may take its `end_frames` (to write them instead of keeping a
+/// few megabytes per trial in the returned list); it can stop the series with an error.
+pub fn run_inhand_trials<E: From<WorldError>>(
     world: &mut SimWorld,
     config: &InHandTrialConfig,
     labels: &[u8],
     trials: usize,
     seed: u64,
-    mut each: impl FnMut(&InHandTrial),
-) -> Result<Vec<InHandTrial>, WorldError> {
+    mut each: impl FnMut(&mut InHandTrial) -> Result<(), E>,
+) -> Result<Vec<InHandTrial>, E> {
     if labels.is_empty() {
-        return Err(WorldError::Config("in-hand trials need at least one object label".into()));
+        return Err(WorldError::Config("in-hand trials need at least one object label".into()).into());
     }
     if !(config.max_offset_m.is_finite() && config.max_offset_m >= 0.0) {
-        return Err(WorldError::Config(format!("max_offset_m must be ≥ 0, got {}", config.max_offset_m)));
+        return Err(WorldError::Config(format!("max_offset_m must be ≥ 0, got {}", config.max_offset_m)).into());
     }
     let tools = AttemptTools::new(world, &config.attempt)?;
     let mut flange = world.home_flange();
     flange.translation.z = TRIAL_HEIGHT_M;
     world.gripper_mut().move_flange_to(flange);
     if !world.run_until_gripper_settled(config.attempt.motion_timeout_s) {
-        return Err(WorldError::Config("the flange did not reach the trial pose".into()));
+        return Err(WorldError::Config("the flange did not reach the trial pose".into()).into());
     }
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let mut out = Vec::with_capacity(trials);
     for i in 0..trials {
-        let trial = run_trial(world, &tools, config, labels[i % labels.len()], &mut rng)?;
-        each(&trial);
+        let mut trial = run_trial(world, &tools, config, labels[i % labels.len()], &mut rng)?;
+        each(&mut trial)?;
         out.push(trial);
     }
     Ok(out)
@@ -161,8 +177,15 @@ fn run_trial(
     })?;
     let inhand = if sensed { Some(run_inhand(world, tools, attempt)?) } else { None };
     let held_at_end = world.objects_between_fingertips().contains(&object);
+    let seen_at_end = inhand.as_ref().is_some_and(|o| o.end != InHandEnd::Lost);
+    let end_frames = if config.keep_end_frames && held_at_end && seen_at_end {
+        let [right, left] = [0, 1].map(|side| world.render_fingertip(side, &attempt.render));
+        Some(Box::new([right?, left?]))
+    } else {
+        None
+    };
     world.remove_object(object);
-    Ok(InHandTrial { label, offset_m, turn_deg: turn.to_degrees(), sensed, inhand, held_at_end })
+    Ok(InHandTrial { label, offset_m, turn_deg: turn.to_degrees(), sensed, inhand, held_at_end, end_frames })
 }
 
 /// Counts over a series of trials.
