@@ -96,6 +96,11 @@ fn inhand_trials_report_a_tally_per_label_and_refuse_bad_input() {
     assert_eq!(labels, kept, "{manifest}");
     let stats = pinch(&["dataset", "stats", data_arg]);
     assert!(stats.status.success(), "{}", String::from_utf8_lossy(&stats.stderr));
+    // Pinched by its head, a short screw is still sensed and held.
+    let head = pinch(&["sim", "inhand", "--trials", "1", "--labels", "6", "--hold-by-head", "--json"]);
+    assert!(head.status.success(), "{}", String::from_utf8_lossy(&head.stderr));
+    let head: serde_json::Value = serde_json::from_slice(&head.stdout).unwrap();
+    assert_eq!(head["total"]["sensed"], 1, "{head}");
 
     let err = |args: &[&str]| String::from_utf8_lossy(&pinch(args).stderr).into_owned();
     assert!(err(&["sim", "inhand", "--labels", "3,42"]).contains("--labels"));

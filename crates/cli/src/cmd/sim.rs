@@ -59,6 +59,10 @@ struct InhandArgs {
     /// object: in-hand training data for `pinch train` (merge it with `pinch dataset merge`).
     #[arg(long)]
     dataset: Option<PathBuf>,
+    /// Pinch each screw by its head, the shank out to the side, as grasps out of the pile hold
+    /// them (default: by its middle).
+    #[arg(long)]
+    hold_by_head: bool,
 }
 
 #[derive(clap::Args)]
@@ -145,6 +149,7 @@ fn inhand(args: InhandArgs) -> anyhow::Result<()> {
         max_offset_m: args.max_offset_mm * 1e-3,
         attempt: AttemptConfig { inhand, ..InHandTrialConfig::default().attempt },
         keep_end_frames: args.dataset.is_some(),
+        hold_by_head: args.hold_by_head,
     };
     let started = Instant::now();
     let describe = |t: &InHandTrial| {
@@ -206,6 +211,7 @@ fn dataset_provenance(args: &InhandArgs) -> Vec<(String, String)> {
         ("trials", args.trials.to_string()),
         ("labels", labels.join(",")),
         ("max_offset_mm", args.max_offset_mm.to_string()),
+        ("hold_by_head", args.hold_by_head.to_string()),
         ("inhand_config", config),
     ]
     .into_iter()

@@ -12,7 +12,8 @@
 //! The start: the gripper open and pointing down 0.3 m above the table; the object placed
 //! between the fingertips, its local x axis (the long axis of the catalogue's screws and pins)
 //! turned by a random angle about the grasp axis G-y, its centre offset from the fingertips'
-//! midpoint within the finger plane (G's x–z) by up to `max_offset_m`; the fingers close on it
+//! midpoint within the finger plane (G's x–z) by up to `max_offset_m` (with `hold_by_head`, a
+//! screw's head centre instead, as grasps out of the pile mostly hold it); the fingers close on it
 //! while it is weightless (a free object would fall through the 14 mm gap while they close), to
 //! the attempt's fixed 26 mm separation by default: closing by touch stops at the first 3 mm
 //! dent, which a screw hanging in the air slips out of, where one lifted out of the pile has
@@ -25,6 +26,7 @@ use super::attempt::{
     AttemptConfig, AttemptTools, InHandEnd, InHandOutcome, close_by_touch, run_inhand, set_fingers, wait,
 };
 use super::{SimWorld, WorldError};
+use crate::objects::Geometry;
 use crate::tactile::TactileRender;
 use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
 use rand::{Rng, SeedableRng};
@@ -46,6 +48,10 @@ pub struct InHandTrialConfig {
     /// the frames the pipeline would classify, labelled by the one object placed, which is
     /// in-hand training data for the classifier (`pinch sim inhand --dataset DIR`).
     pub keep_end_frames: bool,
+    /// Pinch a screw by its head instead of its middle: the head's centre, not the object's,
+    /// is placed at the offset, and the shank sticks out sideways, as a screw grasped out of the
+    /// pile is mostly held. Objects without a head are pinched by their middle either way.
+    pub hold_by_head: bool,
 }
 
 impl Default for InHandTrialConfig {
@@ -54,6 +60,7 @@ impl Default for InHandTrialConfig {
             max_offset_m: 0.006,
             attempt: AttemptConfig { closing: None, ..AttemptConfig::default() },
             keep_end_frames: false,
+            hold_by_head: false,
         }
     }
 }
@@ -160,8 +167,10 @@ fn run_trial(
     let offset_m = [radius * direction.cos(), radius * direction.sin()];
     let turn = rng.random_range(-std::f64::consts::PI..std::f64::consts::PI);
     let g = world.gripper().base_w();
-    let at = world.gripper().fingertip_midpoint_w() + g.rotation * Vector3::new(offset_m[0], 0.0, offset_m[1]);
     let rotation = g.rotation * UnitQuaternion::from_axis_angle(&Vector3::y_axis(), turn);
+    let head_shift_m = if config.hold_by_head { head_centre_x_m(label)? } else { 0.0 };
+    let at = world.gripper().fingertip_midpoint_w() + g.rotation * Vector3::new(offset_m[0], 0.0, offset_m[1])
+        - rotation * Vector3::x() * head_shift_m;
     let object = world.add_object(label, &Isometry3::from_parts(Translation3::from(at), rotation))?;
     world.set_object_weightless(object, true);
     if let Some(closing) = &attempt.closing {
@@ -186,6 +195,15 @@ fn run_trial(
     };
     world.remove_object(object);
     Ok(InHandTrial { label, offset_m, turn_deg: turn.to_degrees(), sensed, inhand, held_at_end, end_frames })
+}
+
+/// Where a screw's head centre lies on its object-frame x axis (the head is at +x), metres; 0
+/// for an object without a head.
+fn head_centre_x_m(label: u8) -> Result<f64, WorldError> {
+    Ok(match crate::objects::object(label)?.geometry {
+        Geometry::PanHeadScrew { length_m, .. } => 0.5 * length_m,
+        _ => 0.0,
+    })
 }
 
 /// Counts over a series of trials.
@@ -215,5 +233,26 @@ impl InHandTally {
             t.converged_steps += trial.inhand.as_ref().filter(|o| o.converged()).map_or(0, |o| o.steps);
             t
         })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use nalgebra::Point3;
+
+    #[test]
+    fn the_head_centre_is_inside_the_screw_head_and_a_pin_has_none() {
+        for label in [1, 3, 5, 6, 7, 8] {
+            let screw = crate::objects::object(label).unwrap();
+            let Geometry::PanHeadScrew { head_diameter_m, .. } = screw.geometry else { panic!("label {label}") };
+            let x = head_centre_x_m(label).unwrap();
+            assert!(x > 0.0, "label {label}");
+            // Inside the head, and just outside its rim a little farther off the axis.
+            assert!(screw.sdf(&Point3::new(x, 0.0, 0.0)) < 0.0, "label {label}");
+            assert!(screw.sdf(&Point3::new(x, 0.6 * head_diameter_m, 0.0)) > 0.0, "label {label}");
+        }
+        assert_eq!(head_centre_x_m(20).unwrap(), 0.0);
+        assert!(head_centre_x_m(42).is_err());
     }
 }
