@@ -252,6 +252,13 @@ fn render_press_frames(
     })
 }
 
+/// Writes the dataset's `calibration.toml`, which its manifest names.
+fn write_calibration(dir: &Path, calib: &Calibration) -> Result<(), DatasetGenError> {
+    let path = dir.join("calibration.toml");
+    pinch_core::fs::write_atomic(&path, calib.to_toml_string().as_bytes())
+        .map_err(|source| DatasetGenError::Io { path: path.display().to_string(), source })
+}
+
 /// What a generation run did.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct GenerateSummary {
@@ -299,9 +306,7 @@ pub fn generate(
             });
         }
     }
-    let calib_path = out.join("calibration.toml");
-    pinch_core::fs::write_atomic(&calib_path, calib.to_toml_string().as_bytes())
-        .map_err(|source| DatasetGenError::Io { path: calib_path.display().to_string(), source })?;
+    write_calibration(out, calib)?;
     let plans = plan_presses(spec);
     let mut manifest = Manifest {
         format: FORMAT.into(),
@@ -340,9 +345,7 @@ pub struct CapturedPressWriter {
 impl CapturedPressWriter {
     /// Starts a dataset in `dir` (an empty folder) of frames taken with `calib`.
     pub fn create(dir: &Path, calib: &Calibration) -> Result<Self, DatasetGenError> {
-        let calib_path = dir.join("calibration.toml");
-        pinch_core::fs::write_atomic(&calib_path, calib.to_toml_string().as_bytes())
-            .map_err(|source| DatasetGenError::Io { path: calib_path.display().to_string(), source })?;
+        write_calibration(dir, calib)?;
         Ok(Self { layout: DatasetLayout::new(dir), reference: calib.reference_depth(), presses: Vec::new() })
     }
 
