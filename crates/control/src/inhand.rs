@@ -264,7 +264,8 @@ impl InHandController {
         let theta = a.cross(&b).norm().atan2(a.dot(&b));
         let deformation_error = self.config.target_deformation_m - m.deformation_m;
         let converged = theta < self.config.tolerance_rad;
-        let at_view_edge = self.config.view_edge_rad.is_some_and(|edge| off_apex_rad(&m.p_obj_tip_m) > edge);
+        let at_view_edge =
+            !converged && self.config.view_edge_rad.is_some_and(|edge| off_apex_rad(&m.p_obj_tip_m) > edge);
         if converged || at_view_edge {
             return Ok(InHandStep {
                 targets: mirrored(&q_sensing),
@@ -272,7 +273,7 @@ impl InHandController {
                 deformation_error_m: deformation_error,
                 converged,
                 limit_touched: false,
-                at_view_edge: at_view_edge && !converged,
+                at_view_edge,
             });
         }
         let axis = self.rotation_axis(&a, &b);

@@ -443,10 +443,7 @@ impl Pipeline {
                 Ok(step) if step.at_view_edge || steps == self.algorithms.controller.config().max_steps => {
                     scratch.control_steps = Some(steps);
                     let why = if step.at_view_edge {
-                        format!(
-                            "the contact reached the edge of the sensor's view after {steps} steps (θ_ab = {:.1}°)",
-                            step.theta_ab_rad.to_degrees()
-                        )
+                        ControlError::AtViewEdge { steps, theta_deg: step.theta_ab_rad.to_degrees() }.to_string()
                     } else {
                         format!("not centred within {steps} steps")
                     };
