@@ -140,18 +140,34 @@ fn presses_to_evaluate(files: &ModelFiles, dataset: &Dataset) -> Result<(BTreeSe
     Ok((all, EvalSet::AllPresses))
 }
 
-/// Evaluates the model at `files` on `data_dir`, every `frame_stride`-th frame.
-/// `progress(done, total)` is called as samples are classified.
+/// How [`evaluate`] scores a dataset.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct EvalOptions {
+    /// Use every n-th frame of each press.
+    pub frame_stride: usize,
+    /// Score each crop with its half turn ([`Classifier::set_average_half_turns`]).
+    pub average_half_turns: bool,
+}
+
+impl Default for EvalOptions {
+    fn default() -> Self {
+        Self { frame_stride: 1, average_half_turns: true }
+    }
+}
+
+/// Evaluates the model at `files` on `data_dir`. `progress(done, total)` is called as samples
+/// are classified.
 pub fn evaluate(
     files: &ModelFiles,
     data_dir: &Path,
-    frame_stride: usize,
+    options: EvalOptions,
     mut progress: impl FnMut(usize, usize),
 ) -> Result<EvalReport, EvalError> {
     let mut classifier = Classifier::load(files, None)?;
+    classifier.set_average_half_turns(options.average_half_turns);
     let dataset = Dataset::open(data_dir)?;
     let (presses, set) = presses_to_evaluate(files, &dataset)?;
-    let frames: Vec<FrameRef> = dataset.frames(&presses, frame_stride);
+    let frames: Vec<FrameRef> = dataset.frames(&presses, options.frame_stride);
     let labels = classifier.meta().class_labels.clone();
     if let Some(f) = frames.iter().find(|f| !labels.contains(&f.label)) {
         return Err(EvalError::Invalid {

@@ -6,7 +6,7 @@ use crate::checkpoint::{ModelError, ModelFiles, load_model};
 use crate::data::{DataError, crop_frame};
 use crate::eval::argmax;
 use crate::model::{ClassifierNet, probabilities};
-use crate::{CHANNELS, ChannelStats, ClusterInput, crop_centre, crop_cluster};
+use crate::{CHANNELS, ChannelStats, ClusterInput, crop_centre, crop_cluster, half_turn};
 use burn::prelude::*;
 use pinch_core::{RadialDepth, RgbImage};
 use pinch_pipeline::{ClassifierError, ObjectClassifier, Prediction, TactileView};
@@ -33,6 +33,7 @@ pub struct Classifier {
     perceiver: Perceiver,
     reference: RadialDepth,
     centre_px: [f64; 2],
+    average_half_turns: bool,
 }
 
 impl Classifier {
@@ -50,6 +51,7 @@ impl Classifier {
             perceiver,
             reference: calib.reference_depth(),
             centre_px: calib.center_px(),
+            average_half_turns: true,
         })
     }
 
@@ -61,16 +63,35 @@ impl Classifier {
         &self.meta.stats
     }
 
+    /// Whether a crop is scored as the mean of its and its half turn's probabilities (on by
+    /// default). A cluster's PCA axis has no sign, so the crop comes either way round; the
+    /// network learnt both (`augment_half_turn`), and the mean makes the answer the same for
+    /// both, at twice the inference time.
+    pub fn set_average_half_turns(&mut self, on: bool) {
+        self.average_half_turns = on;
+    }
+
     /// Class probabilities of un-normalised crops (each `CHANNELS × side × side`).
     pub fn probabilities(&mut self, mut crops: Vec<Vec<f32>>) -> Vec<Vec<f32>> {
         if crops.is_empty() {
             return vec![];
         }
-        let side = self.meta.crop.output_px;
-        let n = crops.len();
         crops.iter_mut().for_each(|c| self.meta.stats.apply(c));
+        if !self.average_half_turns {
+            return self.forward(&crops);
+        }
+        let turned: Vec<Vec<f32>> = crops.iter().map(|c| half_turn(c)).collect();
+        crops.extend(turned);
+        let p = self.forward(&crops);
+        let (upright, turned) = p.split_at(p.len() / 2);
+        upright.iter().zip(turned).map(|(a, b)| a.iter().zip(b).map(|(a, b)| 0.5 * (a + b)).collect()).collect()
+    }
+
+    /// Softmax of the network on normalised crops.
+    fn forward(&self, crops: &[Vec<f32>]) -> Vec<Vec<f32>> {
+        let side = self.meta.crop.output_px;
         let data: Vec<f32> = crops.concat();
-        let input = Tensor::<4>::from_data(TensorData::new(data, [n, CHANNELS, side, side]), &self.device);
+        let input = Tensor::<4>::from_data(TensorData::new(data, [crops.len(), CHANNELS, side, side]), &self.device);
         let p = probabilities(self.net.forward(input)).into_data();
         let values: Vec<f32> = p.iter::<f32>().collect();
         values.chunks(self.meta.net.num_classes).map(<[f32]>::to_vec).collect()

@@ -29,4 +29,5 @@ pub use infer::{Classifier, ObjectPrediction};
 pub use model::{ClassifierNet, NUM_CLASSES, NetConfig};
 pub use preprocess::{
     CHANNELS, ChannelStats, ClusterInput, CropConfig, PreprocessError, crop_centre, crop_cluster, crop_clusters,
+    half_turn,
 };

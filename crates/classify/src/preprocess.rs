@@ -185,6 +185,13 @@ fn crop_at(
     out
 }
 
+/// A CHW crop turned by 180° about its centre (both image axes of every channel reversed): the
+/// same cluster cropped at its PCA angle + π, the other reading of an axis that has no sign.
+pub fn half_turn(chw: &[f32]) -> Vec<f32> {
+    let per_channel = chw.len() / CHANNELS;
+    chw.chunks(per_channel).flat_map(|c| c.iter().rev().copied()).collect()
+}
+
 /// The inputs of up to `max_clusters` clusters (paper: four), largest first.
 pub fn crop_clusters(
     input: &ClusterInput<'_>,
@@ -200,6 +207,14 @@ mod tests {
     use super::*;
     use nalgebra::{Point3, Vector3};
     use pinch_tactile::cluster::ImagePose;
+
+    #[test]
+    fn a_half_turn_reverses_each_channel() {
+        let chw: Vec<f32> = (0..CHANNELS * 4).map(|v| v as f32).collect();
+        let turned = half_turn(&chw);
+        assert_eq!(&turned[..4], &[3.0, 2.0, 1.0, 0.0]);
+        assert_eq!(half_turn(&turned), chw);
+    }
 
     /// A 64×64 frame with a bright bar along +u through (40, 20), labelled 1, deformed 4 mm.
     fn frame() -> (RgbImage, Vec<f32>, LabelImage) {

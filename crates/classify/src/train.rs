@@ -13,7 +13,7 @@ use crate::checkpoint::{
 use crate::config::{ConfigError, TrainConfig};
 use crate::data::{DataError, Dataset, FrameRef, Split};
 use crate::model::{ClassifierNet, NetConfig};
-use crate::{CHANNELS, ChannelStats};
+use crate::{CHANNELS, ChannelStats, half_turn};
 use burn::nn::loss::CrossEntropyLossConfig;
 use burn::optim::decay::WeightDecayConfig;
 use burn::optim::{AdamConfig, GradientsParams, ModuleOptimizer};
@@ -92,12 +92,6 @@ pub fn class_weights(classes: &[usize], num_classes: usize) -> Vec<f32> {
     classes.iter().for_each(|&c| counts[c] += 1);
     let present = counts.iter().filter(|&&n| n > 0).count().max(1);
     counts.iter().map(|&n| if n == 0 { 1.0 } else { classes.len() as f32 / (present as f32 * n as f32) }).collect()
-}
-
-/// Turns a CHW crop by 180° (reverses both image axes of every channel).
-fn half_turn(chw: &[f32]) -> Vec<f32> {
-    let per_channel = chw.len() / CHANNELS;
-    chw.chunks(per_channel).flat_map(|c| c.iter().rev().copied()).collect()
 }
 
 fn batch_tensor(samples: &Samples, indices: &[usize], turn: &[bool], device: &Device) -> (Tensor<4>, Tensor<1, Int>) {
@@ -328,13 +322,5 @@ mod tests {
     fn balanced_class_weights() {
         let w = class_weights(&[0, 0, 0, 1], 3);
         assert!((w[0] - 4.0 / 6.0).abs() < 1e-6 && (w[1] - 2.0).abs() < 1e-6 && w[2] == 1.0);
-    }
-
-    #[test]
-    fn a_half_turn_reverses_each_channel() {
-        let chw: Vec<f32> = (0..CHANNELS * 4).map(|v| v as f32).collect();
-        let turned = half_turn(&chw);
-        assert_eq!(&turned[..4], &[3.0, 2.0, 1.0, 0.0]);
-        assert_eq!(half_turn(&turned), chw);
     }
 }

@@ -3,7 +3,7 @@
 
 use pinch_classify::checkpoint::{ModelMeta, load_model, read_meta};
 use pinch_classify::data::{Dataset, Split};
-use pinch_classify::eval::{EvalSet, evaluate};
+use pinch_classify::eval::{EvalOptions, EvalSet, evaluate};
 use pinch_classify::train::{TrainEvent, TrainReport, train};
 use pinch_classify::{Classifier, ModelFiles, TrainConfig};
 use pinch_core::dataset::DatasetLayout;
@@ -101,7 +101,7 @@ fn training_lowers_the_loss_and_beats_chance() {
     let final_epoch = t.report.progress.history.last().unwrap();
     assert!(final_epoch.train_accuracy > 1.0 / 3.0 + 0.2, "training accuracy {}", final_epoch.train_accuracy);
     // The held-out presses (one per class) score above chance too.
-    let report = evaluate(&t.files, dataset(), 1, |_, _| {}).unwrap();
+    let report = evaluate(&t.files, dataset(), EvalOptions::default(), |_, _| {}).unwrap();
     assert_eq!(report.set, EvalSet::HeldOut);
     assert_eq!((report.presses, report.samples), (3, 3 * 2 * 2));
     eprintln!(
@@ -152,7 +152,7 @@ fn training_never_reads_frames_of_held_out_presses() {
     let report = train(&data, &files, &config, false, |_| {}).unwrap();
     assert_eq!(report.split, split);
     // Evaluation does read them, and says which file is missing.
-    let err = evaluate(&files, &data, 1, |_, _| {}).unwrap_err().to_string();
+    let err = evaluate(&files, &data, EvalOptions::default(), |_, _| {}).unwrap_err().to_string();
     assert!(err.contains("presses/l") && err.contains(".png"), "{err}");
 }
 
@@ -224,6 +224,25 @@ fn classify_a_frame_and_the_pipeline_trait() {
     let prediction = classifier.classify(&[view]).unwrap();
     assert_eq!(prediction.label, predictions[0].label, "the same crop, the same class");
     assert!(classifier.classify(&[]).is_err());
+}
+
+#[test]
+fn a_crop_and_its_half_turn_score_alike_when_averaged() {
+    let t = trained();
+    let data = Dataset::open(dataset()).unwrap();
+    let mut classifier = Classifier::load(&t.files, None).unwrap();
+    let frame = &data.frames(&t.report.split.heldout, 1)[0];
+    let crop = data.load(frame, &classifier.meta().crop).unwrap();
+    let pair = vec![crop.clone(), pinch_classify::half_turn(&crop)];
+    classifier.set_average_half_turns(false);
+    let single = classifier.probabilities(pair.clone());
+    assert_ne!(single[0], single[1], "an asymmetric crop scores differently upright and turned");
+    classifier.set_average_half_turns(true);
+    let averaged = classifier.probabilities(pair);
+    for k in 0..single[0].len() {
+        let mean = 0.5 * (single[0][k] + single[1][k]);
+        assert!((averaged[0][k] - mean).abs() < 1e-5 && (averaged[1][k] - mean).abs() < 1e-5, "class {k}");
+    }
 }
 
 fn edit_meta(files: &ModelFiles, edit: impl FnOnce(&mut ModelMeta)) {

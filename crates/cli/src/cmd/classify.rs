@@ -22,6 +22,8 @@ pub struct Args {
     /// Print JSON instead of text.
     #[arg(long)]
     json: bool,
+    #[command(flatten)]
+    scoring: super::CropScoring,
 }
 
 pub fn run(args: Args) -> anyhow::Result<()> {
@@ -31,6 +33,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     calib.check_size(depth.width(), depth.height(), &args.depth.display().to_string()).context("--depth")?;
     calib.check_size(rgb.width(), rgb.height(), &args.rgb.display().to_string()).context("--rgb")?;
     let mut classifier = Classifier::load(&ModelFiles::new(&args.model), Some(&calib)).context("--model")?;
+    classifier.set_average_half_turns(args.scoring.average_half_turns());
     let predictions = classifier.classify_frame(&rgb, &depth, &args.depth)?;
     if args.json {
         let rows: Vec<_> = predictions

@@ -64,6 +64,8 @@ pub struct Args {
     /// `control_lost_frames`; anything left out keeps its default (see [`DemoConfig`]).
     #[arg(long)]
     config: Option<PathBuf>,
+    #[command(flatten)]
+    scoring: super::CropScoring,
 }
 
 /// The parameters of the simulated cell that `--config` may change. Every field defaults to the
@@ -248,8 +250,9 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     };
     let model_path = args.model.clone().unwrap_or_else(default_model);
     let calibration = Calibration::densetact_default();
-    let classifier = Classifier::load(&ModelFiles::new(&model_path), Some(&calibration))
+    let mut classifier = Classifier::load(&ModelFiles::new(&model_path), Some(&calibration))
         .with_context(|| format!("--model {}", model_path.display()))?;
+    classifier.set_average_half_turns(args.scoring.average_half_turns());
     let config = match &args.config {
         Some(path) => DemoConfig::load(path)?,
         None => DemoConfig::default(),
@@ -262,6 +265,11 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         classifier.meta().weights_fnv1a,
         closing_name(closing(&args, &config).as_ref())
     );
+    // Runs before the half-turn mean scored single crops and name nothing, so they resume only
+    // with `--no-half-turn-average`.
+    if args.scoring.average_half_turns() {
+        configuration.push_str(" crops=half-turn-mean");
+    }
     // A run on the built-in parameters names no digest, so its header reads as before `--config`.
     if config != DemoConfig::default() {
         configuration.push_str(&format!(" config-fnv1a={}", config.digest()));

@@ -5,7 +5,7 @@ use anyhow::Context;
 use indicatif::{ProgressBar, ProgressStyle};
 use pinch_classify::ModelFiles;
 use pinch_classify::classes::{DAILY_LABELS, SCREW_LABELS};
-use pinch_classify::eval::{EvalReport, EvalSet, evaluate};
+use pinch_classify::eval::{EvalOptions, EvalReport, EvalSet, evaluate};
 use std::path::{Path, PathBuf};
 
 #[derive(clap::Args)]
@@ -26,6 +26,8 @@ pub struct Args {
     /// Use every n-th frame of each press.
     #[arg(long, default_value_t = 1)]
     frame_stride: usize,
+    #[command(flatten)]
+    scoring: super::CropScoring,
 }
 
 pub fn run(args: Args) -> anyhow::Result<()> {
@@ -35,7 +37,9 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     bar.set_style(
         ProgressStyle::with_template("{bar:40} {pos}/{len} frames  {elapsed} (eta {eta})").expect("valid template"),
     );
-    let report = evaluate(&files, &args.data, args.frame_stride, |done, total| {
+    let options =
+        EvalOptions { frame_stride: args.frame_stride, average_half_turns: args.scoring.average_half_turns() };
+    let report = evaluate(&files, &args.data, options, |done, total| {
         bar.set_length(total as u64);
         bar.set_position(done as u64);
     })

@@ -15,6 +15,21 @@ pub mod render;
 pub mod sim;
 pub mod train;
 
+/// How the classifier scores a crop, for every command that classifies.
+#[derive(clap::Args, Debug, Clone, Copy)]
+pub struct CropScoring {
+    /// Score each crop alone, not as the mean of its and its 180° turn's class probabilities
+    /// (a cluster's PCA axis has no sign; see `Classifier::set_average_half_turns`).
+    #[arg(long)]
+    pub no_half_turn_average: bool,
+}
+
+impl CropScoring {
+    pub fn average_half_turns(&self) -> bool {
+        !self.no_half_turn_average
+    }
+}
+
 /// The calibration at `path` (named by `flag` in the error), or the shipped DenseTact one.
 pub fn calibration_or_default(
     path: Option<&std::path::Path>,
