@@ -85,8 +85,7 @@ mod tests {
     fn a_diagonal_matrix_draws_bright_cells() {
         let counts = vec![vec![5, 0, 0], vec![1, 4, 0], vec![0, 0, 3]];
         let png = confusion_png("test", &[1, 2, 21], &counts).unwrap();
-        let image = image::load_from_memory(&png).unwrap().to_rgb8();
-        let yellow = image.pixels().filter(|p| p[0] > 200 && p[1] > 200 && p[2] < 80).count();
+        let yellow = crate::yellow_pixels(&crate::decode_rgb(&png).2);
         assert!(yellow > 3 * 30 * 30, "three full-share cells are yellow ({yellow} px)");
         assert!(matches!(confusion_png("x", &[1, 2], &counts), Err(VizError::Draw(_))));
         assert!(matches!(confusion_png("x", &[], &[]), Err(VizError::Empty(_))));

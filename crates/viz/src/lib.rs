@@ -154,10 +154,30 @@ fn draw_colour_bar<DB: DrawingBackend>(
 }
 
 fn encode_png(buffer: Vec<u8>, w: u32, h: u32) -> Result<Vec<u8>, VizError> {
-    let image = image::RgbImage::from_raw(w, h, buffer).ok_or_else(|| VizError::Draw("bitmap size mismatch".into()))?;
     let mut bytes = Vec::new();
-    image.write_to(&mut std::io::Cursor::new(&mut bytes), image::ImageFormat::Png).map_err(draw_error)?;
+    let mut encoder = png::Encoder::new(&mut bytes, w, h);
+    encoder.set_color(png::ColorType::Rgb);
+    encoder.set_depth(png::BitDepth::Eight);
+    let mut writer = encoder.write_header().map_err(draw_error)?;
+    writer.write_image_data(&buffer).map_err(draw_error)?;
+    writer.finish().map_err(draw_error)?;
     Ok(bytes)
+}
+
+/// The pixels of an 8-bit RGB PNG, for the tests: (width, height, RGB rows).
+#[cfg(test)]
+pub(crate) fn decode_rgb(bytes: &[u8]) -> (u32, u32, Vec<u8>) {
+    let mut reader = png::Decoder::new(std::io::Cursor::new(bytes)).read_info().unwrap();
+    let mut data = vec![0; reader.output_buffer_size().unwrap()];
+    let frame = reader.next_frame(&mut data).unwrap();
+    assert_eq!((frame.color_type, frame.bit_depth), (png::ColorType::Rgb, png::BitDepth::Eight));
+    (frame.width, frame.height, data)
+}
+
+/// The number of yellow pixels (the high end of the colour map) in an RGB buffer.
+#[cfg(test)]
+pub(crate) fn yellow_pixels(rgb: &[u8]) -> usize {
+    rgb.chunks_exact(3).filter(|p| p[0] > 200 && p[1] > 200 && p[2] < 80).count()
 }
 
 fn write_png_bytes(path: &Path, bytes: &[u8]) -> Result<(), VizError> {
@@ -186,9 +206,9 @@ mod tests {
             size_px: (500, 400),
         };
         let png = figure.to_png().unwrap();
-        let decoded = image::load_from_memory(&png).unwrap().to_rgb8();
-        assert_eq!(decoded.dimensions(), (500, 400));
-        let yellowish = decoded.pixels().filter(|p| p[0] > 200 && p[1] > 200 && p[2] < 80).count();
+        let (w, h, rgb) = decode_rgb(&png);
+        assert_eq!((w, h), (500, 400));
+        let yellowish = yellow_pixels(&rgb);
         assert!(yellowish > 50, "the high end of the colour map should appear ({yellowish} px)");
     }
 

@@ -5,8 +5,8 @@
 //! renamed over the target, so an interrupted run never leaves a half-written file.
 
 use super::{Calibration, SensorError, check_size};
-use image::{DynamicImage, ImageBuffer, ImageFormat, Luma, Rgb};
 use pinch_core::{RadialDepth, RgbImage};
+use png::{BitDepth, ColorType};
 use std::io::Cursor;
 use std::path::Path;
 
@@ -17,39 +17,73 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), SensorError> {
     pinch_core::fs::write_atomic(path, bytes).map_err(|source| SensorError::Write { path: path.to_path_buf(), source })
 }
 
-fn encode_png<P, C>(path: &Path, image: &ImageBuffer<P, C>) -> Result<(), SensorError>
-where
-    P: image::Pixel + image::PixelWithColorType,
-    [P::Subpixel]: image::EncodableLayout,
-    C: std::ops::Deref<Target = [P::Subpixel]>,
-{
-    let mut bytes = Cursor::new(Vec::new());
-    image
-        .write_to(&mut bytes, ImageFormat::Png)
-        .map_err(|e| SensorError::Write { path: path.to_path_buf(), source: std::io::Error::other(e) })?;
-    write_atomic(path, bytes.get_ref())
+/// A decoded PNG: palettes and grey levels below 8 bits expanded, 16-bit samples big-endian.
+struct Png {
+    width: u32,
+    height: u32,
+    color: ColorType,
+    depth: BitDepth,
+    data: Vec<u8>,
 }
 
-fn decode_png(path: &Path) -> Result<DynamicImage, SensorError> {
+impl Png {
+    fn kind(&self) -> String {
+        format!("{:?} {}-bit", self.color, self.depth as u8)
+    }
+}
+
+fn encode_png(
+    path: &Path,
+    (width, height): (u32, u32),
+    color: ColorType,
+    depth: BitDepth,
+    data: &[u8],
+) -> Result<(), SensorError> {
+    let failed =
+        |e: png::EncodingError| SensorError::Write { path: path.to_path_buf(), source: std::io::Error::other(e) };
+    let mut bytes = Vec::new();
+    let mut encoder = png::Encoder::new(&mut bytes, width, height);
+    encoder.set_color(color);
+    encoder.set_depth(depth);
+    let mut writer = encoder.write_header().map_err(failed)?;
+    writer.write_image_data(data).map_err(failed)?;
+    writer.finish().map_err(failed)?;
+    write_atomic(path, &bytes)
+}
+
+fn decode_png(path: &Path) -> Result<Png, SensorError> {
     let bytes = std::fs::read(path).map_err(|source| SensorError::Read { path: path.to_path_buf(), source })?;
-    image::load_from_memory_with_format(&bytes, ImageFormat::Png)
-        .map_err(|e| SensorError::Png { path: path.to_path_buf(), detail: format!("not a readable PNG: {e}") })
+    let unreadable =
+        |detail: String| SensorError::Png { path: path.to_path_buf(), detail: format!("not a readable PNG: {detail}") };
+    let mut decoder = png::Decoder::new(Cursor::new(bytes));
+    decoder.set_transformations(png::Transformations::EXPAND);
+    let mut reader = decoder.read_info().map_err(|e| unreadable(e.to_string()))?;
+    let size = reader.output_buffer_size().ok_or_else(|| unreadable("the image is too large".into()))?;
+    let mut data = vec![0; size];
+    let frame = reader.next_frame(&mut data).map_err(|e| unreadable(e.to_string()))?;
+    data.truncate(frame.buffer_size());
+    Ok(Png { width: frame.width, height: frame.height, color: frame.color_type, depth: frame.bit_depth, data })
 }
 
-fn wrong_kind(path: &Path, image: &DynamicImage, expected: &str) -> SensorError {
+fn wrong_kind(path: &Path, image: &Png, expected: &str) -> SensorError {
     SensorError::Png {
         path: path.to_path_buf(),
-        detail: format!("holds a {:?} image, expected {expected}", image.color()),
+        detail: format!("holds a {} image, expected {expected}", image.kind()),
     }
+}
+
+/// The image if it is `color` at `depth` bits, else an error naming what it holds.
+fn expect_kind(path: &Path, image: Png, color: ColorType, depth: BitDepth, expected: &str) -> Result<Png, SensorError> {
+    if image.color == color && image.depth == depth { Ok(image) } else { Err(wrong_kind(path, &image, expected)) }
 }
 
 /// Write radial depth as a 16-bit grayscale PNG in micrometres (0 = no reading). Radii must lie
 /// in [0, 65.535] mm.
 pub fn write_depth_png_um(path: &Path, depth: &RadialDepth) -> Result<(), SensorError> {
-    let mut data = Vec::with_capacity(depth.r_m().len());
+    let mut data = Vec::with_capacity(2 * depth.r_m().len());
     for (i, &r) in depth.r_m().iter().enumerate() {
         if r.is_nan() {
-            data.push(0);
+            data.extend([0, 0]);
             continue;
         }
         let um = (r * UM_PER_M).round();
@@ -62,21 +96,23 @@ pub fn write_depth_png_um(path: &Path, depth: &RadialDepth) -> Result<(), Sensor
                 expected: "16-bit micrometres hold radii in [1 µm, 65.535 mm]",
             });
         }
-        data.push(um as u16);
+        data.extend((um as u16).to_be_bytes());
     }
-    let image: ImageBuffer<Luma<u16>, Vec<u16>> =
-        ImageBuffer::from_raw(depth.width(), depth.height(), data).expect("sized");
-    encode_png(path, &image)
+    encode_png(path, (depth.width(), depth.height()), ColorType::Grayscale, BitDepth::Sixteen, &data)
 }
 
 /// Read a 16-bit grayscale PNG of radial depth in micrometres (0 = no reading → NaN).
 pub fn read_depth_png_um(path: &Path) -> Result<RadialDepth, SensorError> {
-    let image = decode_png(path)?;
-    let DynamicImage::ImageLuma16(gray) = &image else {
-        return Err(wrong_kind(path, &image, "16-bit grayscale radial depth in µm"));
-    };
-    let r = gray.as_raw().iter().map(|&um| if um == 0 { f32::NAN } else { um as f32 / UM_PER_M }).collect();
-    Ok(RadialDepth::new(gray.width(), gray.height(), r).expect("sized"))
+    let gray = expect_kind(
+        path,
+        decode_png(path)?,
+        ColorType::Grayscale,
+        BitDepth::Sixteen,
+        "16-bit grayscale radial depth in µm",
+    )?;
+    let um = gray.data.chunks_exact(2).map(|b| u16::from_be_bytes([b[0], b[1]]));
+    let r = um.map(|um| if um == 0 { f32::NAN } else { um as f32 / UM_PER_M }).collect();
+    Ok(RadialDepth::new(gray.width, gray.height, r).expect("sized"))
 }
 
 /// Write radial depth in the real sensor's 8-bit encoding: 0..255 linearly over the calibration's
@@ -89,24 +125,20 @@ pub fn write_depth_densetact_png(path: &Path, depth: &RadialDepth, calib: &Calib
         .r_m()
         .iter()
         .map(|&r| if r.is_nan() { 0 } else { ((r as f64 - lo) * scale).round().clamp(0.0, 255.0) as u8 })
-        .collect();
-    let image: ImageBuffer<Luma<u8>, Vec<u8>> =
-        ImageBuffer::from_raw(depth.width(), depth.height(), data).expect("sized");
-    encode_png(path, &image)
+        .collect::<Vec<u8>>();
+    encode_png(path, (depth.width(), depth.height()), ColorType::Grayscale, BitDepth::Eight, &data)
 }
 
 /// Read the real sensor's 8-bit radial depth encoding: pixels inside the image circle decode to
 /// `min + value/255 · (max − min)`, pixels outside it to NaN.
 pub fn read_depth_densetact_png(path: &Path, calib: &Calibration) -> Result<RadialDepth, SensorError> {
-    let image = decode_png(path)?;
-    let DynamicImage::ImageLuma8(gray) = &image else {
-        return Err(wrong_kind(path, &image, "8-bit grayscale DenseTact depth"));
-    };
-    check_size(&path.display().to_string(), (calib.width(), calib.height()), (gray.width(), gray.height()))?;
+    let gray =
+        expect_kind(path, decode_png(path)?, ColorType::Grayscale, BitDepth::Eight, "8-bit grayscale DenseTact depth")?;
+    check_size(&path.display().to_string(), (calib.width(), calib.height()), (gray.width, gray.height))?;
     let (lo, hi) = calib.encoding_range_m();
     let step = (hi - lo) / 255.0;
     let mut depth = calib.reference_depth();
-    for (r, &value) in depth.r_m_mut().iter_mut().zip(gray.as_raw()) {
+    for (r, &value) in depth.r_m_mut().iter_mut().zip(&gray.data) {
         if r.is_finite() {
             *r = (lo + value as f64 * step) as f32;
         }
@@ -116,21 +148,18 @@ pub fn read_depth_densetact_png(path: &Path, calib: &Calibration) -> Result<Radi
 
 /// Write an 8-bit RGB PNG.
 pub fn write_rgb_png(path: &Path, rgb: &RgbImage) -> Result<(), SensorError> {
-    let image: ImageBuffer<Rgb<u8>, &[u8]> =
-        ImageBuffer::from_raw(rgb.width(), rgb.height(), rgb.data()).expect("sized");
-    encode_png(path, &image)
+    encode_png(path, (rgb.width(), rgb.height()), ColorType::Rgb, BitDepth::Eight, rgb.data())
 }
 
 /// Read an 8-bit RGB PNG (an RGBA one loses its alpha).
 pub fn read_rgb_png(path: &Path) -> Result<RgbImage, SensorError> {
     let image = decode_png(path)?;
-    let rgb = match image {
-        DynamicImage::ImageRgb8(rgb) => rgb,
-        DynamicImage::ImageRgba8(_) => image.to_rgb8(),
-        other => return Err(wrong_kind(path, &other, "8-bit RGB")),
+    let data = match (image.color, image.depth) {
+        (ColorType::Rgb, BitDepth::Eight) => image.data,
+        (ColorType::Rgba, BitDepth::Eight) => image.data.chunks_exact(4).flat_map(|p| [p[0], p[1], p[2]]).collect(),
+        _ => return Err(wrong_kind(path, &image, "8-bit RGB")),
     };
-    let (w, h) = rgb.dimensions();
-    Ok(RgbImage::new(w, h, rgb.into_raw()).expect("sized"))
+    Ok(RgbImage::new(image.width, image.height, data).expect("sized"))
 }
 
 /// Write an 8-bit single-channel PNG (a contact mask or a label image), `data` row-major.
@@ -142,17 +171,13 @@ pub fn write_gray8_png(path: &Path, width: u32, height: u32, data: &[u8]) -> Res
             detail: format!("{} values for a {width}×{height} image, expected {expected}", data.len()),
         });
     }
-    let image: ImageBuffer<Luma<u8>, &[u8]> = ImageBuffer::from_raw(width, height, data).expect("sized");
-    encode_png(path, &image)
+    encode_png(path, (width, height), ColorType::Grayscale, BitDepth::Eight, data)
 }
 
 /// Read an 8-bit single-channel PNG: (width, height, row-major values).
 pub fn read_gray8_png(path: &Path) -> Result<(u32, u32, Vec<u8>), SensorError> {
-    let image = decode_png(path)?;
-    let DynamicImage::ImageLuma8(gray) = image else {
-        return Err(wrong_kind(path, &image, "8-bit grayscale"));
-    };
-    Ok((gray.width(), gray.height(), gray.into_raw()))
+    let gray = expect_kind(path, decode_png(path)?, ColorType::Grayscale, BitDepth::Eight, "8-bit grayscale")?;
+    Ok((gray.width, gray.height, gray.data))
 }
 
 #[cfg(test)]
@@ -171,6 +196,25 @@ mod tests {
         assert!((back.r_m()[2] - 0.0123456).abs() < 0.6e-6);
         let too_far = RadialDepth::new(1, 1, vec![0.07]).unwrap();
         assert!(write_depth_png_um(&path, &too_far).is_err());
+    }
+
+    #[test]
+    fn depth_um_is_stored_big_endian_as_png_requires() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("d.png");
+        write_depth_png_um(&path, &RadialDepth::new(1, 1, vec![258e-6]).unwrap()).unwrap();
+        let image = decode_png(&path).unwrap();
+        assert_eq!((image.color, image.depth, image.data), (ColorType::Grayscale, BitDepth::Sixteen, vec![1, 2]));
+    }
+
+    #[test]
+    fn an_rgba_png_reads_as_rgb() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("rgba.png");
+        encode_png(&path, (2, 1), ColorType::Rgba, BitDepth::Eight, &[1, 2, 3, 255, 4, 5, 6, 0]).unwrap();
+        assert_eq!(read_rgb_png(&path).unwrap().data(), &[1, 2, 3, 4, 5, 6]);
+        let err = read_gray8_png(&path).unwrap_err().to_string();
+        assert!(err.contains("rgba.png") && err.contains("Rgba 8-bit") && err.contains("8-bit grayscale"), "{err}");
     }
 
     #[test]
