@@ -108,6 +108,8 @@ pub struct EvalReport {
     pub model: String,
     pub dataset: String,
     pub set: EvalSet,
+    /// Whether each crop was scored as the mean with its half turn.
+    pub average_half_turns: bool,
     pub presses: usize,
     pub samples: usize,
     pub accuracy: f64,
@@ -145,13 +147,14 @@ fn presses_to_evaluate(files: &ModelFiles, dataset: &Dataset) -> Result<(BTreeSe
 pub struct EvalOptions {
     /// Use every n-th frame of each press.
     pub frame_stride: usize,
-    /// Score each crop with its half turn ([`Classifier::set_average_half_turns`]).
-    pub average_half_turns: bool,
+    /// Score each crop as the mean with its half turn ([`Classifier::set_average_half_turns`]);
+    /// `None`: the model's default.
+    pub average_half_turns: Option<bool>,
 }
 
 impl Default for EvalOptions {
     fn default() -> Self {
-        Self { frame_stride: 1, average_half_turns: true }
+        Self { frame_stride: 1, average_half_turns: None }
     }
 }
 
@@ -164,7 +167,9 @@ pub fn evaluate(
     mut progress: impl FnMut(usize, usize),
 ) -> Result<EvalReport, EvalError> {
     let mut classifier = Classifier::load(files, None)?;
-    classifier.set_average_half_turns(options.average_half_turns);
+    if let Some(on) = options.average_half_turns {
+        classifier.set_average_half_turns(on);
+    }
     let dataset = Dataset::open(data_dir)?;
     let (presses, set) = presses_to_evaluate(files, &dataset)?;
     let frames: Vec<FrameRef> = dataset.frames(&presses, options.frame_stride);
@@ -206,6 +211,7 @@ pub fn evaluate(
         model: files.weights.display().to_string(),
         dataset: data_dir.display().to_string(),
         set,
+        average_half_turns: classifier.averages_half_turns(),
         presses: presses.len(),
         samples,
         accuracy: ratio(correct, samples),

@@ -44,6 +44,7 @@ impl Classifier {
         let calib = calib.cloned().unwrap_or_else(Calibration::densetact_default);
         let perceiver = Perceiver::new(&calib, PerceptionConfig::default())
             .map_err(|e| ModelError::Invalid { path: files.weights.clone(), detail: format!("perception: {e}") })?;
+        let average_half_turns = meta.config.augment_half_turn;
         Ok(Self {
             net: net.valid(),
             meta,
@@ -51,7 +52,7 @@ impl Classifier {
             perceiver,
             reference: calib.reference_depth(),
             centre_px: calib.center_px(),
-            average_half_turns: true,
+            average_half_turns,
         })
     }
 
@@ -63,15 +64,20 @@ impl Classifier {
         &self.meta.stats
     }
 
-    /// Whether a crop is scored as the mean of its and its half turn's probabilities (on by
-    /// default). A cluster's PCA axis has no sign, so the crop comes either way round; the
-    /// network learnt both (`augment_half_turn`), and the mean makes the answer the same for
-    /// both, at twice the inference time.
+    /// Whether a crop is scored as the mean of its and its half turn's probabilities; on by
+    /// default for a model trained with random half turns (`augment_half_turn`, both shipped
+    /// stages), off otherwise. A cluster's PCA axis has no sign, so the crop comes either way
+    /// round; the mean gives both the same answer, for twice the network's work.
     pub fn set_average_half_turns(&mut self, on: bool) {
         self.average_half_turns = on;
     }
 
-    /// Class probabilities of un-normalised crops (each `CHANNELS × side × side`).
+    pub fn averages_half_turns(&self) -> bool {
+        self.average_half_turns
+    }
+
+    /// Class probabilities of un-normalised crops (each `CHANNELS × side × side`), each the
+    /// mean with its half turn's when [`Self::averages_half_turns`].
     pub fn probabilities(&mut self, mut crops: Vec<Vec<f32>>) -> Vec<Vec<f32>> {
         if crops.is_empty() {
             return vec![];
@@ -84,7 +90,7 @@ impl Classifier {
         crops.extend(turned);
         let p = self.forward(&crops);
         let (upright, turned) = p.split_at(p.len() / 2);
-        upright.iter().zip(turned).map(|(a, b)| a.iter().zip(b).map(|(a, b)| 0.5 * (a + b)).collect()).collect()
+        upright.iter().zip(turned).map(|(a, b)| mean(a, b)).collect()
     }
 
     /// Softmax of the network on normalised crops.
@@ -135,6 +141,10 @@ impl Classifier {
         };
         Ok(crop)
     }
+}
+
+fn mean(a: &[f32], b: &[f32]) -> Vec<f32> {
+    a.iter().zip(b).map(|(a, b)| 0.5 * (a + b)).collect()
 }
 
 impl ObjectClassifier for Classifier {

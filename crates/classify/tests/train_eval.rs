@@ -231,6 +231,7 @@ fn a_crop_and_its_half_turn_score_alike_when_averaged() {
     let t = trained();
     let data = Dataset::open(dataset()).unwrap();
     let mut classifier = Classifier::load(&t.files, None).unwrap();
+    assert!(!classifier.averages_half_turns(), "the default follows augment_half_turn, off in this training");
     let frame = &data.frames(&t.report.split.heldout, 1)[0];
     let crop = data.load(frame, &classifier.meta().crop).unwrap();
     let pair = vec![crop.clone(), pinch_classify::half_turn(&crop)];

@@ -33,7 +33,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     calib.check_size(depth.width(), depth.height(), &args.depth.display().to_string()).context("--depth")?;
     calib.check_size(rgb.width(), rgb.height(), &args.rgb.display().to_string()).context("--rgb")?;
     let mut classifier = Classifier::load(&ModelFiles::new(&args.model), Some(&calib)).context("--model")?;
-    classifier.set_average_half_turns(args.scoring.average_half_turns());
+    args.scoring.apply(&mut classifier);
     let predictions = classifier.classify_frame(&rgb, &depth, &args.depth)?;
     if args.json {
         let rows: Vec<_> = predictions

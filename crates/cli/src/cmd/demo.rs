@@ -252,7 +252,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let calibration = Calibration::densetact_default();
     let mut classifier = Classifier::load(&ModelFiles::new(&model_path), Some(&calibration))
         .with_context(|| format!("--model {}", model_path.display()))?;
-    classifier.set_average_half_turns(args.scoring.average_half_turns());
+    args.scoring.apply(&mut classifier);
     let config = match &args.config {
         Some(path) => DemoConfig::load(path)?,
         None => DemoConfig::default(),
@@ -267,7 +267,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     );
     // Runs before the half-turn mean scored single crops and name nothing, so they resume only
     // with `--no-half-turn-average`.
-    if args.scoring.average_half_turns() {
+    if classifier.averages_half_turns() {
         configuration.push_str(" crops=half-turn-mean");
     }
     // A run on the built-in parameters names no digest, so its header reads as before `--config`.

@@ -84,7 +84,11 @@ fn print_text(report: &EvalReport) {
         EvalSet::HeldOut => "held-out presses of the model's split",
         EvalSet::AllPresses => "every press (not the model's training dataset)",
     };
-    println!("{} on {}: {} presses, {} frames ({set})", report.model, report.dataset, report.presses, report.samples);
+    let scoring = if report.average_half_turns { "each crop with its half turn" } else { "single crops" };
+    println!(
+        "{} on {}: {} presses, {} frames ({set}; {scoring})",
+        report.model, report.dataset, report.presses, report.samples
+    );
     println!("accuracy        {}", percent(report.accuracy));
     println!("screws          {}  ({} frames)", percent(report.screws.accuracy), report.screws.samples);
     println!("daily objects   {}  ({} frames)", percent(report.daily_objects.accuracy), report.daily_objects.samples);

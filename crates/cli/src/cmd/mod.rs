@@ -25,8 +25,16 @@ pub struct CropScoring {
 }
 
 impl CropScoring {
-    pub fn average_half_turns(&self) -> bool {
-        !self.no_half_turn_average
+    /// `Some(false)` with the flag; `None` keeps the model's default.
+    pub fn average_half_turns(&self) -> Option<bool> {
+        self.no_half_turn_average.then_some(false)
+    }
+
+    /// Applies the flag to a loaded classifier.
+    pub fn apply(&self, classifier: &mut pinch_classify::Classifier) {
+        if let Some(on) = self.average_half_turns() {
+            classifier.set_average_half_turns(on);
+        }
     }
 }
 
