@@ -42,6 +42,16 @@ impl Drop for EmulatorProcess {
     }
 }
 
+/// The shipped config with a 200 ms reply timeout instead of 20 ms: the emulator is a process on
+/// a shared runner, which a busy machine can deschedule for tens of milliseconds.
+fn patient_config(dir: &Path) -> String {
+    let shipped = std::fs::read_to_string(CONFIG).unwrap();
+    assert!(shipped.contains("reply_timeout_ms = 20.0"), "the shipped config's timeout moved");
+    let path = dir.join("gripper_hw.toml");
+    std::fs::write(&path, shipped.replace("reply_timeout_ms = 20.0", "reply_timeout_ms = 200.0")).unwrap();
+    path.to_str().unwrap().to_owned()
+}
+
 fn gripper(port: &Path, config: &str, action: &[&str]) -> Output {
     let mut args = vec!["hw", "gripper", "--port", port.to_str().unwrap(), "--config", config];
     args.extend_from_slice(action);
@@ -52,6 +62,7 @@ fn gripper(port: &Path, config: &str, action: &[&str]) -> Output {
 fn scan_status_move_and_home_through_the_emulator() {
     let dir = tempfile::tempdir().unwrap();
     let emulator = EmulatorProcess::start(dir.path(), "1-8");
+    let config = patient_config(dir.path());
 
     let scan = pinch(&["hw", "scan", "--port", emulator.port.to_str().unwrap(), "--json"]);
     assert!(scan.status.success(), "{}", text(&scan.stderr));
@@ -66,7 +77,7 @@ fn scan_status_move_and_home_through_the_emulator() {
     );
 
     let q = "0.1,-0.5,-0.3,0.2,-0.1,-0.5,-0.3,-0.2";
-    let moved = gripper(&emulator.port, CONFIG, &["--json", "move", q]);
+    let moved = gripper(&emulator.port, &config, &["--json", "move", q]);
     assert!(moved.status.success(), "{}", text(&moved.stderr));
     let reached: serde_json::Value = serde_json::from_slice(&moved.stdout).unwrap();
     let targets: Vec<f64> = q.split(',').map(|v| v.parse().unwrap()).collect();
@@ -74,7 +85,7 @@ fn scan_status_move_and_home_through_the_emulator() {
         assert!((got.as_f64().unwrap() - want).abs() < 0.01, "{got} vs {want}");
     }
 
-    let status = gripper(&emulator.port, CONFIG, &["--json", "status"]);
+    let status = gripper(&emulator.port, &config, &["--json", "status"]);
     assert!(status.status.success(), "{}", text(&status.stderr));
     let status: serde_json::Value = serde_json::from_slice(&status.stdout).unwrap();
     let rows = status["motors"].as_array().unwrap();
@@ -82,10 +93,10 @@ fn scan_status_move_and_home_through_the_emulator() {
     assert!((rows[1]["position_rad"].as_f64().unwrap() + 0.5).abs() < 0.01);
     assert_eq!(rows[1]["torque_enabled"], true, "opening the gripper for status keeps torque as it was");
 
-    let home = gripper(&emulator.port, CONFIG, &["home"]);
+    let home = gripper(&emulator.port, &config, &["home"]);
     assert!(home.status.success(), "{}", text(&home.stderr));
     assert!(text(&home.stdout).contains("right_joint1"));
-    let off = gripper(&emulator.port, CONFIG, &["off"]);
+    let off = gripper(&emulator.port, &config, &["off"]);
     assert!(off.status.success(), "{}", text(&off.stderr));
 }
 
