@@ -90,7 +90,7 @@ impl Classifier {
         crops.extend(turned);
         let p = self.forward(&crops);
         let (upright, turned) = p.split_at(p.len() / 2);
-        upright.iter().zip(turned).map(|(a, b)| mean(a, b)).collect()
+        upright.iter().zip(turned).map(|(a, b)| mean(&[a, b])).collect()
     }
 
     /// Softmax of the network on normalised crops.
@@ -143,8 +143,13 @@ impl Classifier {
     }
 }
 
-fn mean(a: &[f32], b: &[f32]) -> Vec<f32> {
-    a.iter().zip(b).map(|(a, b)| 0.5 * (a + b)).collect()
+/// The element-wise mean of equally long rows of class probabilities (at least one).
+fn mean(rows: &[&[f32]]) -> Vec<f32> {
+    let mut mean = vec![0f32; rows[0].len()];
+    for row in rows {
+        mean.iter_mut().zip(*row).for_each(|(m, v)| *m += v / rows.len() as f32);
+    }
+    mean
 }
 
 impl ObjectClassifier for Classifier {
@@ -155,10 +160,7 @@ impl ObjectClassifier for Classifier {
         }
         let crops = views.iter().map(|v| self.view_crop(v)).collect::<Result<Vec<_>, _>>()?;
         let probabilities = self.probabilities(crops);
-        let mut mean = vec![0f32; self.meta.net.num_classes];
-        for p in &probabilities {
-            mean.iter_mut().zip(p).for_each(|(m, v)| *m += v / probabilities.len() as f32);
-        }
+        let mean = mean(&probabilities.iter().map(Vec::as_slice).collect::<Vec<_>>());
         let best = argmax(&mean);
         Ok(Prediction { label: self.meta.label(best), confidence: mean[best] })
     }
