@@ -10,21 +10,27 @@
 //! elongated objects the object's long axis (local x) in the gel's tangent plane at the contact.
 //!
 //! `PINCH_PRESSES=N` changes the number of scenes (default 100, to keep `cargo test` short; the
-//! issue's check is `PINCH_PRESSES=500 cargo test --release -p pinch-tactile --test
-//! perception_render -- --nocapture`, which prints the figures).
+//! issue's check is `PINCH_PRESSES=500 cargo test --workspace --test perception_render --
+//! --nocapture`, which prints the figures; 5 min 20 s on the 2-core machine).
 //!
-//! Measured on 500 scenes: 68.0 % right cluster counts, 94.6 % over the 259 scenes where every
-//! object's deformed region (δ > 3 mm) is one piece at DBSCAN's eps. The paper's DBSCAN counts
-//! the pieces of a contact: a resting screw presses in with its head and its tip, a paper clip or
-//! a washer with two stretches of wire, and nothing in the depth image tells them from two objects
-//! 2 mm apart (the bottleneck deformation between two pieces of one object, 1.9–3.0 mm, and
-//! between two objects, up to 2.5 mm, overlap; so do their gaps, 0.9–2.6 mm; over all 977 pairs
-//! of DBSCAN clusters in 300 scenes, a linear rule on gap, bottleneck and bottleneck / depth
-//! fitted to those very pairs still errs on 13). Centroid error median 0.08 mm, 86.7 % of 878
-//! objects within 0.5 mm; the same pieces account for most of the rest: 101 of the 117
-//! centroids off by more belong to objects deformed in two pieces, of which one became the
-//! cluster, and 97.9 % of the 752 objects deformed in one piece are within 0.5 mm. Long axis within 1° for the screws, the capsule and the dowel pin (the 34 of 59 single
-//! elongated objects seen as one cluster). The assertions below are floors under these figures.
+//! Each scene draws from its own seeded stream (seed 2024, stream = case number), so the scenes
+//! are rendered and perceived in parallel and a case is the same scene at any `PINCH_PRESSES`.
+//!
+//! Measured on 500 scenes: 72.0 % right cluster counts (360), 96.3 % over the 273 scenes where
+//! every object's deformed region (δ > 3 mm) is one piece at DBSCAN's eps. The paper's DBSCAN
+//! counts the pieces of a contact: a resting screw presses in with its head and its tip, a paper
+//! clip or a washer with two stretches of wire, and nothing in the depth image tells them from two
+//! objects 2 mm apart. Centroid error median 0.08 mm, 88.2 % of 915 objects within 0.5 mm, 98.1 %
+//! of the 797 objects deformed in one piece. Long axis within 1.6° for the screws, the capsule and
+//! the dowel pin (the 32 of 57 single elongated objects seen as one cluster). The assertions below
+//! are floors under these figures.
+//!
+//! On the earlier single stream of scenes (68.0 %, 94.6 % one-piece), the pieces were measured
+//! apart: the bottleneck deformation between two pieces of one object, 1.9–3.0 mm, and between
+//! two objects, up to 2.5 mm, overlap; so do their gaps, 0.9–2.6 mm; over all 977 pairs of DBSCAN
+//! clusters in 300 scenes, a linear rule on gap, bottleneck and bottleneck / depth fitted to those
+//! very pairs still erred on 13; and 101 of the 117 centroids off by more than 0.5 mm belonged to
+//! objects deformed in two pieces, of which one became the cluster.
 
 use nalgebra::{Isometry3, Point3, Rotation3, UnitQuaternion, Vector3};
 use pinch_sim::objects::Geometry;
@@ -35,6 +41,7 @@ use pinch_tactile::sensor::{Calibration, DirectionMap};
 use pinch_tactile::{Perceiver, Perception, PerceptionConfig};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
+use rayon::prelude::*;
 
 /// Fraction of scenes whose cluster count must equal the object count (measured: see the report).
 const MIN_RIGHT_COUNT: f64 = 0.6;
@@ -184,81 +191,97 @@ fn match_clusters(p: &Perception, mask: &[u8], count: usize) -> Vec<Option<usize
         .collect()
 }
 
+/// What perception made of one scene.
+#[derive(Default)]
+struct CaseOutcome {
+    rejected_scenes: usize,
+    right_count: bool,
+    one_piece: bool,
+    single_elongated: bool,
+    /// Centroid errors of the matched objects, and whether each object deformed in one piece.
+    centroid_errors_mm: Vec<(f64, bool)>,
+    /// (label, degrees) for a single elongated object.
+    axis_errors_deg: Vec<(u8, f64)>,
+    failure: Option<String>,
+}
+
+/// Scene `case` (its own seeded random stream, so that cases run in parallel and still give the
+/// same scenes), perceived and compared with the renderer's ground truth.
+fn run_case(calib: &Calibration, map: &DirectionMap, perceiver: &Perceiver, case: usize) -> CaseOutcome {
+    let config = perceiver.config();
+    let count = 1 + case % 4;
+    let mut rng = ChaCha8Rng::seed_from_u64(2024);
+    rng.set_stream(case as u64);
+    let mut outcome = CaseOutcome::default();
+    let scene = loop {
+        if let Some(scene) = make_scene(calib, map, &mut rng, count, case as u64) {
+            break scene;
+        }
+        outcome.rejected_scenes += 1;
+        assert!(outcome.rejected_scenes < 200, "case {case}: scene generation keeps failing");
+    };
+    let p = perceiver.perceive_depth(&scene.render.depth).unwrap();
+    let owner = deformed_owner(calib, &scene.render, config.deformation_threshold_m as f32);
+    let pieces: Vec<usize> = (0..count)
+        .map(|k| {
+            let region = gel_points(scene.render.depth.r_m(), map, |i| owner[i] as usize == k + 1);
+            dbscan(&region, &DbscanParams { eps_m: config.dbscan.eps_m, min_samples: 1 }).unwrap().cluster_count
+        })
+        .collect();
+    outcome.one_piece = pieces.iter().all(|&n| n == 1);
+    outcome.single_elongated = count == 1 && ELONGATED.contains(&scene.objects[0].label);
+    if p.clusters.len() != count {
+        let labels: Vec<u8> = scene.objects.iter().map(|o| o.label).collect();
+        let sizes: Vec<usize> = p.clusters.iter().map(|c| c.point_count()).collect();
+        outcome.failure = Some(format!(
+            "case {case}: objects {labels:?}, {} clusters {sizes:?}, {} DBSCAN{}",
+            p.clusters.len(),
+            p.dbscan_cluster_count,
+            if outcome.one_piece { "" } else { " (an object deformed in pieces)" }
+        ));
+        return outcome;
+    }
+    outcome.right_count = true;
+    for (k, matched) in match_clusters(&p, &scene.render.mask, count).iter().enumerate() {
+        let Some(c) = matched else { continue };
+        let truth = gel_points(scene.render.depth.r_m(), map, |i| owner[i] as usize == k + 1);
+        if truth.is_empty() {
+            continue;
+        }
+        let centre = truth.iter().fold(Vector3::zeros(), |s, q| s + q.coords.cast::<f64>()) / truth.len() as f64;
+        let cluster = &p.clusters[*c];
+        outcome.centroid_errors_mm.push(((cluster.centroid_m.coords - centre).norm() * 1e3, pieces[k] == 1));
+        if ELONGATED.contains(&scene.objects[k].label) && count == 1 {
+            // The sensor sees the axis in the gel's tangent plane at the contact; a resting
+            // screw's tilt out of that plane is not in its contact.
+            let normal = cluster.centroid_m.coords.normalize();
+            let in_plane = |a: Vector3<f64>| a - normal * a.dot(&normal);
+            let axis = in_plane(scene.objects[k].pose_tip.rotation * Vector3::x());
+            let error = axis_angle_rad(&in_plane(cluster.axes[0]), &axis).to_degrees();
+            outcome.axis_errors_deg.push((scene.objects[k].label, error));
+        }
+    }
+    outcome
+}
+
 #[test]
 fn rendered_presses_are_counted_located_and_oriented() {
     let calib = Calibration::densetact_default();
     let map = calib.direction_map();
-    let config = PerceptionConfig::default();
-    let perceiver = Perceiver::new(&calib, config).unwrap();
+    let perceiver = Perceiver::new(&calib, PerceptionConfig::default()).unwrap();
     let cases: usize = std::env::var("PINCH_PRESSES").ok().and_then(|s| s.parse().ok()).unwrap_or(100);
-    let mut rng = ChaCha8Rng::seed_from_u64(2024);
-    let (mut right_count, mut errors_mm, mut axis_errors_deg, mut rejected) = (0usize, Vec::new(), Vec::new(), 0usize);
-    let (mut one_piece_scenes, mut right_one_piece, mut single_elongated) = (0usize, 0usize, 0usize);
-    let mut one_piece_errors_mm = Vec::new();
-    let mut failures = Vec::new();
-    let mut case = 0;
-    while case < cases {
-        let count = 1 + case % 4;
-        let Some(scene) = make_scene(&calib, &map, &mut rng, count, case as u64) else {
-            rejected += 1;
-            assert!(rejected < 20 * cases, "scene generation keeps failing");
-            continue;
-        };
-        let p = perceiver.perceive_depth(&scene.render.depth).unwrap();
-        let owner = deformed_owner(&calib, &scene.render, config.deformation_threshold_m as f32);
-        let pieces: Vec<usize> = (0..count)
-            .map(|k| {
-                let region = gel_points(scene.render.depth.r_m(), &map, |i| owner[i] as usize == k + 1);
-                dbscan(&region, &DbscanParams { eps_m: config.dbscan.eps_m, min_samples: 1 }).unwrap().cluster_count
-            })
-            .collect();
-        let one_piece = pieces.iter().all(|&n| n == 1);
-        one_piece_scenes += usize::from(one_piece);
-        single_elongated += usize::from(count == 1 && ELONGATED.contains(&scene.objects[0].label));
-        if p.clusters.len() == count {
-            right_count += 1;
-            right_one_piece += usize::from(one_piece);
-        } else {
-            let labels: Vec<u8> = scene.objects.iter().map(|o| o.label).collect();
-            let sizes: Vec<usize> = p.clusters.iter().map(|c| c.point_count()).collect();
-            failures.push(format!(
-                "case {case}: objects {labels:?}, {} clusters {sizes:?}, {} DBSCAN{}",
-                p.clusters.len(),
-                p.dbscan_cluster_count,
-                if one_piece { "" } else { " (an object deformed in pieces)" }
-            ));
-        }
-        if p.clusters.len() != count {
-            case += 1;
-            continue;
-        }
-        let matched = match_clusters(&p, &scene.render.mask, count);
-        for (k, m) in matched.iter().enumerate() {
-            let Some(c) = m else { continue };
-            let truth = gel_points(scene.render.depth.r_m(), &map, |i| owner[i] as usize == k + 1);
-            if truth.is_empty() {
-                continue;
-            }
-            let centre = truth.iter().fold(Vector3::zeros(), |s, q| s + q.coords.cast::<f64>()) / truth.len() as f64;
-            let cluster = &p.clusters[*c];
-            let error_mm = (cluster.centroid_m.coords - centre).norm() * 1e3;
-            errors_mm.push(error_mm);
-            if pieces[k] == 1 {
-                one_piece_errors_mm.push(error_mm);
-            }
-
-            if ELONGATED.contains(&scene.objects[k].label) && count == 1 {
-                // The sensor sees the axis in the gel's tangent plane at the contact; a resting
-                // screw's tilt out of that plane is not in its contact.
-                let normal = cluster.centroid_m.coords.normalize();
-                let in_plane = |a: Vector3<f64>| a - normal * a.dot(&normal);
-                let axis = in_plane(scene.objects[k].pose_tip.rotation * Vector3::x());
-                let error = axis_angle_rad(&in_plane(cluster.axes[0]), &axis).to_degrees();
-                axis_errors_deg.push((scene.objects[k].label, error));
-            }
-        }
-        case += 1;
-    }
+    let outcomes: Vec<CaseOutcome> =
+        (0..cases).into_par_iter().map(|case| run_case(&calib, &map, &perceiver, case)).collect();
+    let tally = |f: fn(&CaseOutcome) -> bool| outcomes.iter().filter(|o| f(o)).count();
+    let right_count = tally(|o| o.right_count);
+    let one_piece_scenes = tally(|o| o.one_piece);
+    let right_one_piece = tally(|o| o.right_count && o.one_piece);
+    let single_elongated = tally(|o| o.single_elongated);
+    let rejected: usize = outcomes.iter().map(|o| o.rejected_scenes).sum();
+    let mut errors_mm: Vec<f64> = outcomes.iter().flat_map(|o| &o.centroid_errors_mm).map(|e| e.0).collect();
+    let one_piece_errors_mm: Vec<f64> =
+        outcomes.iter().flat_map(|o| &o.centroid_errors_mm).filter(|e| e.1).map(|e| e.0).collect();
+    let axis_errors_deg: Vec<(u8, f64)> = outcomes.iter().flat_map(|o| o.axis_errors_deg.iter().copied()).collect();
     errors_mm.sort_by(f64::total_cmp);
     let quantile = |q: f64| errors_mm[((q * (errors_mm.len() - 1) as f64).round() as usize).min(errors_mm.len() - 1)];
     let within_half = |errors: &[f64]| errors.iter().filter(|&&e| e <= 0.5).count() as f64 / errors.len().max(1) as f64;
@@ -281,7 +304,7 @@ fn rendered_presses_are_counted_located_and_oriented() {
         one_piece_errors_mm.len(),
         axis_errors_deg.len()
     );
-    for f in &failures {
+    for f in outcomes.iter().filter_map(|o| o.failure.as_ref()) {
         eprintln!("  wrong count: {f}");
     }
     eprintln!("  axis errors (label, degrees): {axis_errors_deg:?}");
