@@ -1,7 +1,6 @@
 //! `pinch control …` and `pinch gripper …` as a user runs them.
 
-mod common;
-use common::*;
+use crate::common::*;
 
 #[test]
 fn control_simulate_prints_one_json_object() {

@@ -1,8 +1,7 @@
 //! `pinch perceive` and `pinch bench perception`, run as a user runs them: real files in, real
 //! files and JSON out.
 
-mod common;
-use common::*;
+use crate::common::*;
 
 use nalgebra::Point3;
 use pinch_core::RadialDepth;

@@ -1,5 +1,4 @@
 //! Helpers shared by the CLI integration tests: run the built `pinch` binary, read its output.
-#![allow(dead_code)] // each test file uses its own subset
 
 use std::process::{Command, Output};
 

@@ -1,8 +1,7 @@
 //! `pinch train`, `pinch eval` and `pinch classify` as a user runs them, on a tiny generated
 //! dataset in a temporary folder.
 
-mod common;
-use common::*;
+use crate::common::*;
 
 use std::path::Path;
 use std::process::Output;

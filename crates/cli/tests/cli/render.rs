@@ -1,7 +1,6 @@
 //! `pinch render` and `pinch objects` as a user runs them: real files in a temporary folder.
 
-mod common;
-use common::*;
+use crate::common::*;
 
 use pinch_tactile::sensor::{Calibration, read_depth_densetact_png, read_depth_png_um, read_gray8_png, read_rgb_png};
 use std::path::Path;

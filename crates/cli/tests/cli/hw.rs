@@ -1,8 +1,7 @@
 //! `pinch hw emulate|scan|gripper` end to end: the emulator in one process, the driver in others,
 //! talking over the pty through the `--pty-link` symlink.
 
-mod common;
-use common::*;
+use crate::common::*;
 
 use std::io::{BufRead, BufReader};
 use std::path::{Path, PathBuf};

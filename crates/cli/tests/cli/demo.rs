@@ -2,8 +2,7 @@
 //! records (legal transitions, terminal states, outcomes against the simulator's truth), its
 //! resume, and its refusals of bad input before any motion.
 
-mod common;
-use common::*;
+use crate::common::*;
 use pinch_pipeline::harvest::class_of_held;
 use pinch_pipeline::{AttemptRecord, Outcome, State, read_records};
 use std::path::Path;

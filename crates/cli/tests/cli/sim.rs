@@ -1,7 +1,6 @@
 //! `pinch sim grasp` and `pinch sim inhand`: bad input is refused with a clear message; a short run reports.
 
-mod common;
-use common::*;
+use crate::common::*;
 
 #[test]
 fn unknown_label_is_refused() {
