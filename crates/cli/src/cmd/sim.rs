@@ -14,7 +14,7 @@ use pinch_sim::world::{
 };
 use serde::Serialize;
 use std::collections::BTreeMap;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 #[derive(clap::Args)]
@@ -63,6 +63,11 @@ struct InhandArgs {
     /// them (default: by its middle).
     #[arg(long)]
     hold_by_head: bool,
+    /// The physics world's parameters (TOML, the fields of `WorldConfig`, as the `[world]`
+    /// section of `pinch demo --config`), e.g. `[gel]` `friction = 1.5`; the seed is --seed's
+    /// and the trials have no pile.
+    #[arg(long)]
+    world: Option<PathBuf>,
 }
 
 #[derive(clap::Args)]
@@ -125,6 +130,22 @@ struct InhandReport {
     trials: Vec<InHandTrial>,
 }
 
+/// The in-hand trials' world: `--world FILE` or the defaults, with the trials' seed and no pile.
+fn trial_world(path: Option<&Path>, seed: u64) -> anyhow::Result<WorldConfig> {
+    let Some(path) = path else {
+        return Ok(WorldConfig { seed, pile: PileSpec(Vec::new()), ..WorldConfig::default() });
+    };
+    let origin = || format!("--world {}", path.display());
+    let text = std::fs::read_to_string(path).with_context(origin)?;
+    let table: toml::Table = toml::from_str(&text).with_context(origin)?;
+    for (key, why) in [("seed", "is set by --seed"), ("pile", "has no place in the trials, which run without a pile")] {
+        anyhow::ensure!(!table.contains_key(key), "{}: `{key}` {why}", origin());
+    }
+    let config = WorldConfig { seed, pile: PileSpec(Vec::new()), ..table.try_into().with_context(origin)? };
+    config.validate().map_err(|e| anyhow::anyhow!("{}: {e}", origin()))?;
+    Ok(config)
+}
+
 fn inhand(args: InhandArgs) -> anyhow::Result<()> {
     anyhow::ensure!(args.trials > 0, "--trials must be at least 1");
     anyhow::ensure!(
@@ -143,7 +164,7 @@ fn inhand(args: InhandArgs) -> anyhow::Result<()> {
         anyhow::ensure!(!dir.exists(), "--dataset {}: already exists; write into a new folder", dir.display());
     }
     let calibration = super::calibration_or_default(args.calibration.as_deref(), "--calibration")?;
-    let world_config = WorldConfig { seed: args.seed, pile: PileSpec(Vec::new()), ..WorldConfig::default() };
+    let world_config = trial_world(args.world.as_deref(), args.seed)?;
     let mut world = SimWorld::empty(world_config, calibration.clone()).context("building the empty simulated cell")?;
     let config = InHandTrialConfig {
         max_offset_m: args.max_offset_mm * 1e-3,
@@ -204,7 +225,8 @@ fn inhand(args: InhandArgs) -> anyhow::Result<()> {
 /// What made an in-hand dataset, for its manifest.
 fn dataset_provenance(args: &InhandArgs) -> Vec<(String, String)> {
     let labels: Vec<String> = args.labels.iter().map(u8::to_string).collect();
-    let config = args.config.as_ref().map_or("built-in".to_string(), |p| p.display().to_string());
+    let file_or_default =
+        |path: &Option<PathBuf>| path.as_ref().map_or("built-in".to_string(), |p| p.display().to_string());
     [
         ("generator", "pinch sim inhand".to_string()),
         ("seed", args.seed.to_string()),
@@ -212,7 +234,8 @@ fn dataset_provenance(args: &InhandArgs) -> Vec<(String, String)> {
         ("labels", labels.join(",")),
         ("max_offset_mm", args.max_offset_mm.to_string()),
         ("hold_by_head", args.hold_by_head.to_string()),
-        ("inhand_config", config),
+        ("inhand_config", file_or_default(&args.config)),
+        ("world_config", file_or_default(&args.world)),
     ]
     .into_iter()
     .map(|(k, v)| (k.to_string(), v))

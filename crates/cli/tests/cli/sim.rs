@@ -108,3 +108,34 @@ fn inhand_trials_report_a_tally_per_label_and_refuse_bad_input() {
     std::fs::write(&config, "view_edge_rad = 3.0\n").unwrap();
     assert!(err(&["sim", "inhand", "--config", config.to_str().unwrap()]).contains("view_edge_rad"));
 }
+
+/// `--world FILE` sets the physics world's parameters: a frictionless gel cannot hold a screw
+/// under gravity, the default one can, and a file with a bad value, or with what the command line
+/// sets, is refused naming the file and the field.
+#[test]
+fn inhand_trials_take_the_world_from_a_file() {
+    let dir = tempfile::tempdir().unwrap();
+    let world = dir.path().join("world.toml");
+    let world_arg = world.to_str().unwrap();
+    let held = |friction: &str| {
+        std::fs::write(&world, format!("[gel]\nfriction = {friction}\n")).unwrap();
+        let out = pinch(&["sim", "inhand", "--trials", "2", "--labels", "6", "--json", "--world", world_arg]);
+        assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+        let report: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+        let trials = report["trials"].as_array().unwrap().clone();
+        trials.iter().filter(|t| t["held_at_end"] == true).count()
+    };
+    assert_eq!(held("1.0"), 2, "the default gel friction holds a #10-24 screw");
+    assert_eq!(held("1e-6"), 0, "a frictionless gel lets every screw slip out");
+
+    let err = |text: &str| {
+        std::fs::write(&world, text).unwrap();
+        String::from_utf8_lossy(&pinch(&["sim", "inhand", "--trials", "1", "--world", world_arg]).stderr).into_owned()
+    };
+    let bad = err("[gel]\nfriction = -1.0\n");
+    assert!(bad.contains(world_arg) && bad.contains("friction"), "{bad}");
+    let seeded = err("seed = 3\n");
+    assert!(seeded.contains("`seed` is set by --seed"), "{seeded}");
+    let unknown = err("gravity = 1.0\n");
+    assert!(unknown.contains(world_arg) && unknown.contains("gravity"), "{unknown}");
+}
