@@ -107,8 +107,7 @@ impl DemoConfig {
     /// Reads `--config FILE`.
     fn load(path: &Path) -> anyhow::Result<Self> {
         let origin = || format!("--config {}", path.display());
-        let text = std::fs::read_to_string(path).with_context(origin)?;
-        let table: toml::Table = toml::from_str(&text).with_context(origin)?;
+        let table = super::toml_table(path, &origin())?;
         if let Some(world) = table.get("world").and_then(|w| w.as_table()) {
             for key in ["seed", "pile"] {
                 let flag = if key == "seed" { "seed" } else { "objects" };

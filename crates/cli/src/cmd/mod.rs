@@ -39,6 +39,13 @@ impl CropScoring {
 }
 
 /// The calibration at `path` (named by `flag` in the error), or the shipped DenseTact one.
+/// A TOML file's top-level table; `origin` (the flag and the path) heads every error.
+pub fn toml_table(path: &std::path::Path, origin: &str) -> anyhow::Result<toml::Table> {
+    use anyhow::Context;
+    let text = std::fs::read_to_string(path).with_context(|| origin.to_string())?;
+    toml::from_str(&text).with_context(|| origin.to_string())
+}
+
 pub fn calibration_or_default(
     path: Option<&std::path::Path>,
     flag: &str,

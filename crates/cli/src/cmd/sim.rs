@@ -136,8 +136,7 @@ fn trial_world(path: Option<&Path>, seed: u64) -> anyhow::Result<WorldConfig> {
         return Ok(WorldConfig { seed, pile: PileSpec(Vec::new()), ..WorldConfig::default() });
     };
     let origin = || format!("--world {}", path.display());
-    let text = std::fs::read_to_string(path).with_context(origin)?;
-    let table: toml::Table = toml::from_str(&text).with_context(origin)?;
+    let table = super::toml_table(path, &origin())?;
     for (key, why) in [("seed", "is set by --seed"), ("pile", "has no place in the trials, which run without a pile")] {
         anyhow::ensure!(!table.contains_key(key), "{}: `{key}` {why}", origin());
     }
