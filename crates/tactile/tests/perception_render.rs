@@ -195,14 +195,20 @@ fn match_clusters(p: &Perception, mask: &[u8], count: usize) -> Vec<Option<usize
 #[derive(Default)]
 struct CaseOutcome {
     rejected_scenes: usize,
-    right_count: bool,
     one_piece: bool,
     single_elongated: bool,
     /// Centroid errors of the matched objects, and whether each object deformed in one piece.
     centroid_errors_mm: Vec<(f64, bool)>,
     /// (label, degrees) for a single elongated object.
     axis_errors_deg: Vec<(u8, f64)>,
+    /// What perception counted instead, when the cluster count was wrong.
     failure: Option<String>,
+}
+
+impl CaseOutcome {
+    fn right_count(&self) -> bool {
+        self.failure.is_none()
+    }
 }
 
 /// Scene `case` (its own seeded random stream, so that cases run in parallel and still give the
@@ -241,7 +247,6 @@ fn run_case(calib: &Calibration, map: &DirectionMap, perceiver: &Perceiver, case
         ));
         return outcome;
     }
-    outcome.right_count = true;
     for (k, matched) in match_clusters(&p, &scene.render.mask, count).iter().enumerate() {
         let Some(c) = matched else { continue };
         let truth = gel_points(scene.render.depth.r_m(), map, |i| owner[i] as usize == k + 1);
@@ -273,9 +278,9 @@ fn rendered_presses_are_counted_located_and_oriented() {
     let outcomes: Vec<CaseOutcome> =
         (0..cases).into_par_iter().map(|case| run_case(&calib, &map, &perceiver, case)).collect();
     let tally = |f: fn(&CaseOutcome) -> bool| outcomes.iter().filter(|o| f(o)).count();
-    let right_count = tally(|o| o.right_count);
+    let right_count = tally(CaseOutcome::right_count);
     let one_piece_scenes = tally(|o| o.one_piece);
-    let right_one_piece = tally(|o| o.right_count && o.one_piece);
+    let right_one_piece = tally(|o| o.right_count() && o.one_piece);
     let single_elongated = tally(|o| o.single_elongated);
     let rejected: usize = outcomes.iter().map(|o| o.rejected_scenes).sum();
     let mut errors_mm: Vec<f64> = outcomes.iter().flat_map(|o| &o.centroid_errors_mm).map(|e| e.0).collect();

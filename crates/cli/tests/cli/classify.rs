@@ -3,16 +3,11 @@
 
 use crate::common::*;
 
-use std::path::Path;
 use std::process::Output;
 
 fn ok(out: Output) -> String {
     assert!(out.status.success(), "stdout: {}\nstderr: {}", text(&out.stdout), text(&out.stderr));
     text(&out.stdout)
-}
-
-fn s(path: &Path) -> &str {
-    path.to_str().unwrap()
 }
 
 #[test]
@@ -23,7 +18,7 @@ fn train_eval_and_classify_from_the_command_line() {
         "dataset",
         "generate",
         "--out",
-        s(&data),
+        path_str(&data),
         "--presses-per-class",
         "2",
         "--frames-per-press",
@@ -44,18 +39,37 @@ fn train_eval_and_classify_from_the_command_line() {
     let config_path = dir.path().join("tiny.toml");
     std::fs::write(&config_path, config.to_toml_string()).unwrap();
     let model = dir.path().join("models").join("tiny.safetensors");
-    let out = ok(pinch(&["train", "--data", s(&data), "--out", s(&model), "--config", s(&config_path)]));
+    let out =
+        ok(pinch(&["train", "--data", path_str(&data), "--out", path_str(&model), "--config", path_str(&config_path)]));
     assert!(out.contains("trained 2 epochs") && out.contains("2 presses held out"), "{out}");
     for name in ["tiny.safetensors", "tiny.json", "tiny.split.json", "tiny.ckpt.bpk", "tiny.optim.bpk"] {
         assert!(dir.path().join("models").join(name).is_file(), "{name}");
     }
     // Resume with one more epoch.
     std::fs::write(&config_path, config.to_toml_string().replace("epochs = 2", "epochs = 3")).unwrap();
-    let out = ok(pinch(&["train", "--data", s(&data), "--out", s(&model), "--config", s(&config_path), "--resume"]));
+    let out = ok(pinch(&[
+        "train",
+        "--data",
+        path_str(&data),
+        "--out",
+        path_str(&model),
+        "--config",
+        path_str(&config_path),
+        "--resume",
+    ]));
     assert!(out.contains("resumed after epoch 2") && out.contains("trained 3 epochs"), "{out}");
 
     let eval_dir = dir.path().join("eval");
-    let json = ok(pinch(&["eval", "--model", s(&model), "--data", s(&data), "--out", s(&eval_dir), "--json"]));
+    let json = ok(pinch(&[
+        "eval",
+        "--model",
+        path_str(&model),
+        "--data",
+        path_str(&data),
+        "--out",
+        path_str(&eval_dir),
+        "--json",
+    ]));
     let report: serde_json::Value = serde_json::from_str(&json).unwrap();
     assert_eq!(report["set"], "held_out");
     assert_eq!(report["samples"], 2 * 2 * 2);
@@ -66,18 +80,18 @@ fn train_eval_and_classify_from_the_command_line() {
     for name in ["confusion_screws.png", "confusion_daily.png", "confusion_daily.csv", "eval.json"] {
         assert!(eval_dir.join(name).is_file(), "{name}");
     }
-    let text_report = ok(pinch(&["eval", "--model", s(&model), "--data", s(&data)]));
+    let text_report = ok(pinch(&["eval", "--model", path_str(&model), "--data", path_str(&data)]));
     assert!(text_report.contains("daily objects") && text_report.contains("held-out"), "{text_report}");
 
     let press = std::fs::read_dir(data.join("presses")).unwrap().next().unwrap().unwrap().path();
     let out = ok(pinch(&[
         "classify",
         "--model",
-        s(&model),
+        path_str(&model),
         "--depth",
-        s(&press.join("right_depth_001.png")),
+        path_str(&press.join("right_depth_001.png")),
         "--rgb",
-        s(&press.join("right_rgb_001.png")),
+        path_str(&press.join("right_rgb_001.png")),
     ]));
     assert!(out.contains("label") && out.contains("confidence"), "{out}");
 
@@ -85,24 +99,24 @@ fn train_eval_and_classify_from_the_command_line() {
     let bad = pinch(&[
         "classify",
         "--model",
-        s(&dir.path().join("none.safetensors")),
+        path_str(&dir.path().join("none.safetensors")),
         "--depth",
-        s(&press.join("right_depth_001.png")),
+        path_str(&press.join("right_depth_001.png")),
         "--rgb",
-        s(&press.join("right_rgb_001.png")),
+        path_str(&press.join("right_rgb_001.png")),
     ]);
     assert!(!bad.status.success() && text(&bad.stderr).contains("none.json"), "{}", text(&bad.stderr));
     let bad = pinch(&[
         "classify",
         "--model",
-        s(&model),
+        path_str(&model),
         "--depth",
-        s(&press.join("right_rgb_001.png")),
+        path_str(&press.join("right_rgb_001.png")),
         "--rgb",
-        s(&press.join("right_rgb_001.png")),
+        path_str(&press.join("right_rgb_001.png")),
     ]);
     assert!(!bad.status.success() && text(&bad.stderr).contains("right_rgb_001.png"), "{}", text(&bad.stderr));
-    let bad = pinch(&["train", "--data", s(&data), "--out", s(&model), "--config", "fast"]);
+    let bad = pinch(&["train", "--data", path_str(&data), "--out", path_str(&model), "--config", "fast"]);
     assert!(!bad.status.success() && text(&bad.stderr).contains("fast"), "{}", text(&bad.stderr));
 }
 

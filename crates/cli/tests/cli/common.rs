@@ -1,5 +1,6 @@
 //! Helpers shared by the CLI integration tests: run the built `pinch` binary, read its output.
 
+use std::path::Path;
 use std::process::{Command, Output};
 
 /// Runs `pinch` with `args` and waits for it.
@@ -15,4 +16,20 @@ pub fn text(bytes: &[u8]) -> String {
 /// The command's standard error as text.
 pub fn stderr(out: &Output) -> String {
     text(&out.stderr)
+}
+
+/// A path as the `&str` argument the command line takes.
+pub fn path_str(path: &Path) -> &str {
+    path.to_str().expect("temporary paths are UTF-8")
+}
+
+/// Runs `pinch` with `args`, which must fail, without a panic, naming every one of `needles`.
+pub fn assert_fails_naming(args: &[&str], needles: &[&str]) {
+    let out = pinch(args);
+    assert!(!out.status.success(), "{args:?} succeeded");
+    let err = stderr(&out);
+    for needle in needles {
+        assert!(err.contains(needle), "{args:?}: `{needle}` not in: {err}");
+    }
+    assert!(!err.contains("panicked"), "{err}");
 }

@@ -7,7 +7,6 @@ use nalgebra::Point3;
 use pinch_core::RadialDepth;
 use pinch_tactile::cloud_io::{LengthUnit, read_ply_cloud, write_npy_cloud};
 use pinch_tactile::sensor::{self, Calibration};
-use std::path::Path;
 use std::process::Output;
 
 fn json_of(out: &Output) -> serde_json::Value {
@@ -27,10 +26,6 @@ fn pressed_depth(calib: &Calibration) -> RadialDepth {
         }
     }
     depth
-}
-
-fn path_str(p: &Path) -> &str {
-    p.to_str().unwrap()
 }
 
 #[test]
@@ -96,41 +91,34 @@ fn clouds_in_metres_and_millimetres_agree() {
     );
 }
 
-fn fails_with(args: &[&str], needles: &[&str]) {
-    let out = pinch(args);
-    assert!(!out.status.success(), "{args:?} should fail");
-    let stderr = String::from_utf8_lossy(&out.stderr);
-    for needle in needles {
-        assert!(stderr.contains(needle), "{args:?}: expected {needle:?} in: {stderr}");
-    }
-    assert!(!stderr.contains("panicked"), "{stderr}");
-}
-
 #[test]
 fn bad_inputs_are_clear_errors() {
     let dir = tempfile::tempdir().unwrap();
     let missing = dir.path().join("missing.png");
-    fails_with(&["perceive", "--depth", path_str(&missing)], &["--depth", "missing.png"]);
+    assert_fails_naming(&["perceive", "--depth", path_str(&missing)], &["--depth", "missing.png"]);
     let small = dir.path().join("small.png");
     sensor::write_depth_png_um(&small, &RadialDepth::new(320, 320, vec![0.0155; 320 * 320]).unwrap()).unwrap();
-    fails_with(&["perceive", "--depth", path_str(&small)], &["small.png", "320×320", "640×640"]);
+    assert_fails_naming(&["perceive", "--depth", path_str(&small)], &["small.png", "320×320", "640×640"]);
     let empty = dir.path().join("empty.npy");
     std::fs::write(&empty, b"").unwrap();
-    fails_with(&["perceive", "--cloud", path_str(&empty)], &["empty.npy", "no points"]);
+    assert_fails_naming(&["perceive", "--cloud", path_str(&empty)], &["empty.npy", "no points"]);
     let nan = dir.path().join("nan.npy");
     write_npy_cloud(&nan, &[Point3::new(0.0, 0.0, 0.01), Point3::new(f32::NAN, 0.0, 0.0)]).unwrap();
-    fails_with(&["perceive", "--cloud", path_str(&nan)], &["nan.npy", "point 1 is not finite"]);
+    assert_fails_naming(&["perceive", "--cloud", path_str(&nan)], &["nan.npy", "point 1 is not finite"]);
     let no_z = dir.path().join("noz.ply");
     std::fs::write(
         &no_z,
         "ply\nformat ascii 1.0\nelement vertex 1\nproperty float x\nproperty float y\nend_header\n1 2\n",
     )
     .unwrap();
-    fails_with(&["perceive", "--cloud", path_str(&no_z)], &["noz.ply", "`z`"]);
+    assert_fails_naming(&["perceive", "--cloud", path_str(&no_z)], &["noz.ply", "`z`"]);
     let config = dir.path().join("bad.toml");
     std::fs::write(&config, "max_points = 0\n").unwrap();
-    fails_with(&["perceive", "--cloud", path_str(&nan), "--config", path_str(&config)], &["bad.toml", "max_points"]);
-    fails_with(&["perceive"], &["--depth"]);
+    assert_fails_naming(
+        &["perceive", "--cloud", path_str(&nan), "--config", path_str(&config)],
+        &["bad.toml", "max_points"],
+    );
+    assert_fails_naming(&["perceive"], &["--depth"]);
 }
 
 #[test]

@@ -70,16 +70,6 @@ fn render_matches_the_library_through_the_files() {
     assert_eq!(mask, frame.mask);
 }
 
-fn assert_fails_naming(args: &[&str], needles: &[&str]) {
-    let out = pinch(args);
-    assert!(!out.status.success(), "{args:?} succeeded");
-    let err = stderr(&out);
-    for needle in needles {
-        assert!(err.contains(needle), "{args:?}: `{needle}` not in: {err}");
-    }
-    assert!(!err.contains("panicked"), "{err}");
-}
-
 #[test]
 fn bad_input_names_the_flag_or_file() {
     let dir = tempfile::tempdir().unwrap();

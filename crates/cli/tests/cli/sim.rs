@@ -101,7 +101,7 @@ fn inhand_trials_report_a_tally_per_label_and_refuse_bad_input() {
     let head: serde_json::Value = serde_json::from_slice(&head.stdout).unwrap();
     assert_eq!(head["total"]["sensed"], 1, "{head}");
 
-    let err = |args: &[&str]| String::from_utf8_lossy(&pinch(args).stderr).into_owned();
+    let err = |args: &[&str]| stderr(&pinch(args));
     assert!(err(&["sim", "inhand", "--labels", "3,42"]).contains("--labels"));
     assert!(err(&["sim", "inhand", "--max-offset-mm=-1"]).contains("--max-offset-mm"));
     assert!(err(&["sim", "inhand", "--dataset", data_arg]).contains("already exists"));
@@ -130,7 +130,7 @@ fn inhand_trials_take_the_world_from_a_file() {
 
     let err = |text: &str| {
         std::fs::write(&world, text).unwrap();
-        String::from_utf8_lossy(&pinch(&["sim", "inhand", "--trials", "1", "--world", world_arg]).stderr).into_owned()
+        stderr(&pinch(&["sim", "inhand", "--trials", "1", "--world", world_arg]))
     };
     let bad = err("[gel]\nfriction = -1.0\n");
     assert!(bad.contains(world_arg) && bad.contains("friction"), "{bad}");
