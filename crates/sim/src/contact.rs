@@ -20,18 +20,28 @@
 //!   pressure distribution (Johnson, §7.2). Rolling is not resisted: rolling between the
 //!   fingertips is how the in-hand controller turns an object.
 //!
-//! The world applies all three as impulses over one step. The normal force is explicit; the
-//! damping is limited so that one step at most stops the normal motion. Friction and spin
-//! friction are solved at the velocity level, as rigid-body engines solve friction: a few
-//! projected Gauss–Seidel sweeps over the contacts of each object find the impulses that stop
-//! the slip predicted at the end of the step (after gravity and the normal impulses), each
-//! clamped to its Coulomb limit. A held object therefore stays put instead of creeping, and the
-//! solve only removes energy. Silicone on a gram-sized screw is a stiff, light contact: the
-//! explicit normal force needs the world's 1 ms step.
+//! The world applies all three as impulses over one step. The normal force is **implicit**
+//! (linearised backward Euler): each contact's impulse is the force law evaluated at the end of
+//! the step, F_e + k·δ̇·Δt + c·δ̇ with k = dF_e/dδ and c = α·F_e, where δ̇ is the normal velocity
+//! the impulses themselves produce ([`LinearisedNormal`]). The impulses of all of an object's
+//! gel contacts are solved together, exactly, each kept ≥ 0 ([`solve_normal_impulses`]).
+//! Friction and spin friction are then solved at the velocity level, as rigid-body engines solve friction: a few sweeps
+//! over the contacts of each object find the impulses that stop the slip predicted at the end
+//! of the step (after gravity and the normal impulses), each clamped to its Coulomb limit. A
+//! held object therefore stays put instead of creeping, and the solve only removes energy.
+//!
+//! Why implicit: silicone on a gram-sized screw is a stiff, light contact. A #4-40 screw held by
+//! its head (0.9 g) sits on four gel contacts of about 3 kN/m together; its effective mass at
+//! the head, with its rotation, is a fraction of a gram, so ω·Δt ≈ 2–4 at the world's 1 ms
+//! step, past the explicit (symplectic Euler) limit of 2. An explicit force let such a screw
+//! rest, but any motion of the fingertips rang the contact up until the screw was thrown out
+//! (`pinch sim inhand --labels 1,5,7 --trials 30 --seed 4 --hold-by-head`: 16 of the 25
+//! sensed dropped, within 1–5 control steps); with the implicit law none of 29 is dropped.
 //!
 //! Material defaults: the DenseTact 2.0 gel is a soft platinum-cure silicone; we take
 //! E = 0.10 MPa and ν = 0.49 (nearly incompressible), μ = 1.0 (silicone on steel), α = 2 s/m.
 
+use nalgebra::{DMatrix, DVector, Vector3};
 use serde::{Deserialize, Serialize};
 
 /// Parameters of the gel's force law (module docs). Geometry (radius, travel) comes from the
@@ -95,31 +105,92 @@ impl GelContactParams {
     }
 }
 
-/// The normal force of one contact over a step, newtons: Hertz with Hunt–Crossley damping, the
-/// damping limited so that it can at most stop the normal motion within the step (module docs).
-///
-/// `normal_velocity_m_s` is the object's velocity relative to the gel along the outward normal
-/// (negative while it moves into the gel); `effective_mass_kg` the object's mass at the contact
-/// point along the normal.
-#[allow(clippy::too_many_arguments)] // the physical quantities of one contact, all needed
-pub fn normal_force_n(
-    params: &GelContactParams,
-    depth_m: f64,
-    normal_velocity_m_s: f64,
-    object_radius_m: f64,
-    gel_radius_m: f64,
-    travel_m: f64,
-    effective_mass_kg: f64,
-    dt_s: f64,
-) -> f64 {
-    let elastic = params.elastic_force_n(depth_m, gel_radius_m, object_radius_m, travel_m);
-    if elastic <= 0.0 {
-        return 0.0;
+/// One contact's normal law linearised about its overlap at the start of a step: the force at
+/// the end of the step is F_e + (k·Δt + c)·δ̇, with δ̇ = −v_n the rate at which the overlap grows
+/// (module docs). Hunt–Crossley damping gives c = α·F_e.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct LinearisedNormal {
+    /// F_e, the quasi-static force at the overlap, newtons.
+    pub elastic_n: f64,
+    /// k = dF_e/dδ, N/m.
+    pub stiffness_n_m: f64,
+    /// c, N·s/m.
+    pub damping_n_s_m: f64,
+}
+
+impl LinearisedNormal {
+    /// The law at `depth_m` (see [`GelContactParams::elastic_force_n`] for the arguments).
+    pub fn at(params: &GelContactParams, depth_m: f64, gel_radius_m: f64, object_radius_m: f64, travel_m: f64) -> Self {
+        let elastic_n = params.elastic_force_n(depth_m, gel_radius_m, object_radius_m, travel_m);
+        // Hertz F ∝ δ^{3/2} gives dF/dδ = 3F/2δ inside the travel; the core adds its own slope.
+        let gel_depth = depth_m.min(travel_m);
+        let hertz_n = params.elastic_force_n(gel_depth, gel_radius_m, object_radius_m, travel_m);
+        let core_n_m = if depth_m > travel_m { params.core_stiffness_n_m } else { 0.0 };
+        let stiffness_n_m = if gel_depth > 0.0 { 1.5 * hertz_n / gel_depth + core_n_m } else { 0.0 };
+        Self { elastic_n, stiffness_n_m, damping_n_s_m: params.damping_s_m * elastic_n }
     }
-    // δ̇ = −v_n: the object moving into the gel deepens the overlap.
-    let damped = elastic * params.damping_s_m * (-normal_velocity_m_s);
-    let cap = effective_mass_kg * normal_velocity_m_s.abs() / dt_s;
-    (elastic + damped.clamp(-cap, cap)).max(0.0)
+
+    /// How much the step's impulse falls per m/s of outward normal velocity at the end of the
+    /// step, N·s²/m: Δt·(k·Δt + c).
+    pub fn velocity_gain(&self, dt_s: f64) -> f64 {
+        dt_s * (self.stiffness_n_m * dt_s + self.damping_n_s_m)
+    }
+}
+
+/// One gel contact of a rigid body, as the implicit normal solve sees it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct NormalRow {
+    pub law: LinearisedNormal,
+    /// Unit direction in which the gel pushes the body.
+    pub normal: Vector3<f64>,
+    /// From the body's centre of mass to the contact point, metres.
+    pub arm_m: Vector3<f64>,
+    /// The body's velocity at the contact along `normal`, relative to the gel, before the gel's
+    /// impulses (gravity over the step included), m/s; negative while it moves into the gel.
+    pub normal_velocity_m_s: f64,
+}
+
+/// The impulses of all gel contacts of one rigid body over a step of `dt_s`, N·s, one per row:
+/// each is its law at the end of the step, λ_k = Δt·F_e,k − g_k·v_k with g_k the
+/// [`LinearisedNormal::velocity_gain`] and v_k the normal velocity that all the impulses leave,
+/// v = v₀ + J·M⁻¹·Jᵀ·λ. That is the linear system (diag(1/g) + J·M⁻¹·Jᵀ)·λ = Δt·F_e/g − v₀,
+/// solved exactly (Cholesky; a body has a handful of gel contacts) with λ ≥ 0 kept by
+/// dropping the contacts whose impulse comes out negative (they would pull) and solving again.
+/// Gauss–Seidel sweeps are no substitute here: a light object's damping couples two opposite
+/// contacts so tightly that 30 sweeps still leave a standing error of a fifth of a millimetre.
+pub fn solve_normal_impulses(
+    rows: &[NormalRow],
+    inv_mass_per_kg: f64,
+    inv_inertia: impl Fn(&Vector3<f64>) -> Vector3<f64>,
+    dt_s: f64,
+) -> Vec<f64> {
+    let mut impulses = vec![0.0; rows.len()];
+    let mut active: Vec<usize> = (0..rows.len()).filter(|&k| rows[k].law.elastic_n > 0.0).collect();
+    let angular: Vec<Vector3<f64>> = rows.iter().map(|r| r.arm_m.cross(&r.normal)).collect();
+    let coupling = |k: usize, l: usize| {
+        inv_mass_per_kg * rows[k].normal.dot(&rows[l].normal) + angular[k].dot(&inv_inertia(&angular[l]))
+    };
+    while !active.is_empty() {
+        let n = active.len();
+        let matrix = DMatrix::from_fn(n, n, |i, j| {
+            let (k, l) = (active[i], active[j]);
+            coupling(k, l) + if i == j { 1.0 / rows[k].law.velocity_gain(dt_s) } else { 0.0 }
+        });
+        let rhs = DVector::from_fn(n, |i, _| {
+            let row = &rows[active[i]];
+            row.law.elastic_n * dt_s / row.law.velocity_gain(dt_s) - row.normal_velocity_m_s
+        });
+        // diag(1/g) > 0 plus the positive semi-definite J·M⁻¹·Jᵀ: Cholesky fails only on NaN.
+        let Some(solution) = matrix.cholesky().map(|c| c.solve(&rhs)) else { break };
+        if solution.iter().all(|&l| l >= 0.0) {
+            for (i, &k) in active.iter().enumerate() {
+                impulses[k] = solution[i];
+            }
+            break;
+        }
+        active = active.iter().zip(solution.iter()).filter(|(_, l)| **l > 0.0).map(|(k, _)| *k).collect();
+    }
+    impulses
 }
 
 /// Radius of the Hertz contact patch, metres.
@@ -169,11 +240,71 @@ mod tests {
     }
 
     #[test]
-    fn damping_never_pulls_a_separating_object_back() {
+    fn the_linearised_law_has_the_hertz_slope() {
         let p = GelContactParams::default();
-        assert!(normal_force_n(&p, 0.0005, 5.0, 0.002, R, TRAVEL, 0.001, 1e-3) >= 0.0);
-        let elastic = p.elastic_force_n(0.002, R, 0.002, TRAVEL);
-        let pressing = normal_force_n(&p, 0.002, -0.05, 0.002, R, TRAVEL, 0.001, 1e-3);
-        assert!(pressing > elastic);
+        let law = LinearisedNormal::at(&p, 0.004, R, 0.002, TRAVEL);
+        let h = 1e-7;
+        let slope = (p.elastic_force_n(0.004 + h, R, 0.002, TRAVEL) - p.elastic_force_n(0.004 - h, R, 0.002, TRAVEL))
+            / (2.0 * h);
+        assert!((law.stiffness_n_m / slope - 1.0).abs() < 1e-6, "{} vs {slope}", law.stiffness_n_m);
+        assert_eq!(law.damping_n_s_m, p.damping_s_m * law.elastic_n);
+        let beyond = LinearisedNormal::at(&p, TRAVEL + 0.001, R, 0.002, TRAVEL);
+        assert!(beyond.stiffness_n_m > p.core_stiffness_n_m);
+        assert_eq!(LinearisedNormal::at(&p, -0.001, R, 0.002, TRAVEL).elastic_n, 0.0);
+    }
+
+    fn point_row(law: LinearisedNormal, x: f64, velocity: f64) -> NormalRow {
+        NormalRow { law, normal: Vector3::new(x, 0.0, 0.0), arm_m: Vector3::zeros(), normal_velocity_m_s: x * velocity }
+    }
+
+    #[test]
+    fn each_impulse_is_its_law_at_the_end_of_the_step() {
+        let p = GelContactParams::default();
+        let (mass, dt, v) = (2e-4, 1e-3, -0.03);
+        let laws = [0.0042, 0.0038].map(|d| LinearisedNormal::at(&p, d, R, 0.002, TRAVEL));
+        let rows = [point_row(laws[0], 1.0, v), point_row(laws[1], -1.0, v)];
+        let impulses = solve_normal_impulses(&rows, 1.0 / mass, |_| Vector3::zeros(), dt);
+        let v_end = v + (impulses[0] - impulses[1]) / mass;
+        for (k, sign) in [(0, 1.0), (1, -1.0)] {
+            let law = laws[k].elastic_n * dt - laws[k].velocity_gain(dt) * sign * v_end;
+            assert!((impulses[k] / law - 1.0).abs() < 1e-9, "{k}: {} vs {law}", impulses[k]);
+        }
+        // An object leaving one gel fast is let go rather than pulled back.
+        let leaving = [point_row(laws[0], 1.0, 50.0)];
+        assert_eq!(solve_normal_impulses(&leaving, 1.0 / mass, |_| Vector3::zeros(), dt), vec![0.0]);
+    }
+
+    /// A 0.2 g object between two gel contacts 4 mm deep, stepped at 1 ms from a 0.1 mm offset:
+    /// the former explicit force rings up (ω·Δt ≈ 2.6), the implicit one settles at the centre.
+    #[test]
+    fn a_light_pinched_object_is_stable_with_the_implicit_law() {
+        let p = GelContactParams::default();
+        let (mass, dt, squeeze) = (2e-4, 1e-3, 0.004);
+        let run = |implicit: bool| {
+            let (mut x, mut v) = (1e-4, 0.0f64);
+            for _ in 0..2000 {
+                let laws = [squeeze - x, squeeze + x].map(|d| LinearisedNormal::at(&p, d, R, 0.002, TRAVEL));
+                let impulse = if implicit {
+                    let rows = [point_row(laws[0], 1.0, v), point_row(laws[1], -1.0, v)];
+                    let i = solve_normal_impulses(&rows, 1.0 / mass, |_| Vector3::zeros(), dt);
+                    [i[0], i[1]]
+                } else {
+                    // The former explicit law: damping capped to stop the normal motion within
+                    // one step, the object's mass shared by its two contacts.
+                    [(0, v), (1, -v)].map(|(k, normal_v): (usize, f64)| {
+                        let (elastic, cap) = (laws[k].elastic_n, 0.5 * mass * normal_v.abs() / dt);
+                        (elastic + (-elastic * p.damping_s_m * normal_v).clamp(-cap, cap)).max(0.0) * dt
+                    })
+                };
+                v += (impulse[0] - impulse[1]) / mass;
+                x += v * dt;
+                if x.abs() > squeeze {
+                    break; // out of the pinch
+                }
+            }
+            x.abs()
+        };
+        assert!(run(true) < 1e-6, "implicit: {}", run(true));
+        assert!(run(false) > 1e-3, "explicit: {}", run(false));
     }
 }

@@ -37,14 +37,13 @@
 
 pub mod attempt;
 pub mod devices;
+mod gel_contact;
 pub mod inhand_trial;
 mod record;
 
 use crate::camera::{DepthScene, WristCameraConfig, render_depth};
-use crate::contact::{GelContactParams, contact_radius_m, friction_limit_n, normal_force_n, spin_limit_n_m};
-use crate::glam_convert::{
-    point_from_rapier, point_to_rapier, pose_from_rapier, pose_to_rapier, vector_from_rapier, vector_to_rapier,
-};
+use crate::contact::GelContactParams;
+use crate::glam_convert::{pose_from_rapier, pose_to_rapier, vector_from_rapier, vector_to_rapier};
 use crate::gripper_body::{FlangeLimits, GRIPPER_TAG, GripperBody};
 use crate::objects::{self, CollisionGeometry, ObjectError};
 use crate::tactile::{Indenter, RenderError, RenderOptions, TactileRender, render_indenters_visible};
@@ -55,8 +54,6 @@ use pinch_tactile::sensor::Calibration;
 use rand::seq::SliceRandom;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
-use rapier3d::parry::query;
-use rapier3d::parry::shape::Ball;
 use rapier3d::prelude::*;
 use serde::{Deserialize, Serialize};
 use std::f64::consts::TAU;
@@ -942,180 +939,6 @@ impl SimWorld {
         }) && self.gripper.settled()
     }
 
-    /// The gel contact of both fingertips over one step (module docs of [`crate::contact`]).
-    fn apply_gel_contacts(
-        &mut self,
-        before: &(Isometry3<f64>, Isometry3<f64>),
-        after: &(Isometry3<f64>, Isometry3<f64>),
-        dt: f64,
-    ) {
-        let radius = self.calibration.radius_m();
-        let travel = self.calibration.max_indentation_m();
-        let ball = Ball::new(radius as f32);
-        struct Hit {
-            tip: usize,
-            object: usize,
-            depth: f64,
-            normal: Vector3<f64>,
-            point: Point3<f64>,
-            radius: f64,
-        }
-        let mut hits: Vec<Hit> = Vec::new();
-        for (tip, pose) in [(0, before.0), (1, before.1)] {
-            let centre = pose.translation.vector;
-            let axis = pose.rotation * Vector3::z();
-            let ball_pose = pose_to_rapier(&pose);
-            for (index, object) in self.objects.iter().enumerate().filter(|(_, o)| !o.removed) {
-                let body = &self.physics.bodies[object.body];
-                let p = vector_from_rapier(body.translation());
-                if (p - centre).norm() > radius + object.bounding_radius_m {
-                    continue;
-                }
-                for (handle, curvature) in &object.colliders {
-                    let collider = &self.physics.colliders[*handle];
-                    let Ok(Some(c)) = query::contact(&ball_pose, &ball, collider.position(), collider.shape(), 0.0)
-                    else {
-                        continue;
-                    };
-                    if c.dist >= 0.0 {
-                        continue;
-                    }
-                    let on_gel = point_from_rapier(c.point1);
-                    if (on_gel.coords - centre).dot(&axis) < -0.1 * radius {
-                        continue;
-                    }
-                    let point = Point3::from(0.5 * (on_gel.coords + point_from_rapier(c.point2).coords));
-                    hits.push(Hit {
-                        tip,
-                        object: index,
-                        depth: -f64::from(c.dist),
-                        normal: vector_from_rapier(c.normal1),
-                        point,
-                        radius: *curvature,
-                    });
-                }
-            }
-        }
-        let mut contacts: [FingertipContact; 2] = Default::default();
-        let mut per_object = std::collections::HashMap::<usize, usize>::new();
-        for h in &hits {
-            *per_object.entry(h.object).or_default() += 1;
-        }
-        let gravity = vector_from_rapier(self.physics.gravity) * dt;
-        // Pass 1: normal impulses, and the velocity change they give each object.
-        struct Normal {
-            force: f64,
-            tip_velocity: Vector3<f64>,
-        }
-        let mut normals = Vec::with_capacity(hits.len());
-        let mut delta = std::collections::HashMap::<usize, (Vector3<f64>, Vector3<f64>)>::new();
-        for h in &hits {
-            let (from, to) = if h.tip == 0 { (before.0, after.0) } else { (before.1, after.1) };
-            let tip_velocity = point_velocity(&from, &to, &h.point, dt);
-            let body = &self.physics.bodies[self.objects[h.object].body];
-            let inertia = BodyInertia::of(body, &h.point);
-            let relative =
-                vector_from_rapier(body.velocity_at_point(point_to_rapier(&h.point))) + gravity - tip_velocity;
-            let mass_n = inertia.effective_mass(&h.normal) / per_object[&h.object] as f64;
-            let force = normal_force_n(
-                &self.config.gel,
-                h.depth,
-                relative.dot(&h.normal),
-                h.radius,
-                radius,
-                travel,
-                mass_n,
-                dt,
-            );
-            let impulse = h.normal * (force * dt);
-            let entry = delta.entry(h.object).or_insert((Vector3::zeros(), Vector3::zeros()));
-            entry.0 += impulse * inertia.inv_mass;
-            entry.1 += inertia.inv_inertia(&inertia.arm.cross(&impulse));
-            normals.push(Normal { force, tip_velocity });
-        }
-        // Pass 2: friction and spin friction by projected Gauss–Seidel on the velocities
-        // predicted after gravity and the normal impulses (module docs of `contact`).
-        struct Solve {
-            inertia: BodyInertia,
-            v0: Vector3<f64>,
-            w0: Vector3<f64>,
-            tip_spin: Vector3<f64>,
-            friction_limit: f64,
-            spin_limit: f64,
-            tangential: Vector3<f64>,
-            spin: f64,
-        }
-        let mut solves: Vec<Solve> = hits
-            .iter()
-            .zip(&normals)
-            .map(|(h, n)| {
-                let body = &self.physics.bodies[self.objects[h.object].body];
-                let (from, to) = if h.tip == 0 { (before.0, after.0) } else { (before.1, after.1) };
-                let patch = contact_radius_m(h.depth.min(travel), radius, h.radius);
-                Solve {
-                    inertia: BodyInertia::of(body, &h.point),
-                    v0: vector_from_rapier(body.linvel()),
-                    w0: vector_from_rapier(body.angvel()),
-                    tip_spin: (to.rotation * from.rotation.inverse()).scaled_axis() / dt,
-                    friction_limit: friction_limit_n(&self.config.gel, n.force) * dt,
-                    spin_limit: spin_limit_n_m(&self.config.gel, n.force, patch) * dt,
-                    tangential: Vector3::zeros(),
-                    spin: 0.0,
-                }
-            })
-            .collect();
-        for _ in 0..FRICTION_SWEEPS {
-            for (k, h) in hits.iter().enumerate() {
-                let s = &mut solves[k];
-                let (dv, dw) = delta[&h.object];
-                let (v, w) = (s.v0 + gravity + dv, s.w0 + dw);
-                let relative = v + w.cross(&s.inertia.arm) - normals[k].tip_velocity;
-                let slip = relative - h.normal * relative.dot(&h.normal);
-                let mut applied = Vector3::zeros();
-                if let Some(direction) = slip.try_normalize(1e-12) {
-                    let wanted = s.tangential - slip * s.inertia.effective_mass(&direction);
-                    let total = if wanted.norm() > s.friction_limit {
-                        wanted * (s.friction_limit / wanted.norm())
-                    } else {
-                        wanted
-                    };
-                    applied = total - s.tangential;
-                    s.tangential = total;
-                }
-                let spin_rate = (w + s.inertia.inv_inertia(&s.inertia.arm.cross(&applied)) - s.tip_spin).dot(&h.normal);
-                let spin_inertia = 1.0 / h.normal.dot(&s.inertia.inv_inertia(&h.normal)).max(1e-12);
-                let total_spin = (s.spin - spin_rate * spin_inertia).clamp(-s.spin_limit, s.spin_limit);
-                let applied_spin = total_spin - s.spin;
-                s.spin = total_spin;
-                let torque = s.inertia.arm.cross(&applied) + h.normal * applied_spin;
-                let dw_new = s.inertia.inv_inertia(&torque);
-                let entry = delta.get_mut(&h.object).expect("every hit has a delta");
-                entry.0 += applied * s.inertia.inv_mass;
-                entry.1 += dw_new;
-            }
-        }
-        for (k, h) in hits.iter().enumerate() {
-            let n = &normals[k];
-            let s = &solves[k];
-            let impulse = h.normal * (n.force * dt) + s.tangential;
-            let body = &mut self.physics.bodies[self.objects[h.object].body];
-            body.apply_impulse_at_point(vector_to_rapier(&impulse), point_to_rapier(&h.point), true);
-            body.apply_torque_impulse(vector_to_rapier(&(h.normal * s.spin)), true);
-            let record = &mut contacts[h.tip];
-            match record.touching.iter().position(|(o, _)| *o == h.object) {
-                Some(k) => {
-                    record.touching[k].1 = record.touching[k].1.max(h.depth);
-                    record.force_n[k] += n.force;
-                }
-                None => {
-                    record.touching.push((h.object, h.depth));
-                    record.force_n.push(n.force);
-                }
-            }
-        }
-        self.contacts = contacts;
-    }
-
     /// Objects pressed into the gel of either fingertip now (the ground truth of a grasp),
     /// recomputed from the current poses.
     pub fn objects_between_fingertips(&self) -> Vec<usize> {
@@ -1128,29 +951,11 @@ impl SimWorld {
 
     /// Objects overlapping the gel hemisphere of the fingertip at `tip_w`, with their depth.
     fn pressed_into(&self, tip_w: &Isometry3<f64>) -> Vec<(usize, f64)> {
-        let radius = self.calibration.radius_m();
-        let ball = Ball::new(radius as f32);
-        let ball_pose = pose_to_rapier(tip_w);
-        let axis = tip_w.rotation * Vector3::z();
-        let centre = tip_w.translation.vector;
-        let mut out = Vec::new();
-        for (index, object) in self.remaining() {
-            let p = vector_from_rapier(self.physics.bodies[object.body].translation());
-            if (p - centre).norm() > radius + object.bounding_radius_m {
-                continue;
-            }
-            let mut deepest: f64 = 0.0;
-            for (handle, _) in &object.colliders {
-                let collider = &self.physics.colliders[*handle];
-                if let Ok(Some(c)) = query::contact(&ball_pose, &ball, collider.position(), collider.shape(), 0.0) {
-                    let on_gel = point_from_rapier(c.point1);
-                    if c.dist < 0.0 && (on_gel.coords - centre).dot(&axis) >= -0.1 * radius {
-                        deepest = deepest.max(-f64::from(c.dist));
-                    }
-                }
-            }
-            if deepest > 0.0 {
-                out.push((index, deepest));
+        let mut out: Vec<(usize, f64)> = Vec::new();
+        for hit in self.gel_overlaps(0, tip_w) {
+            match out.last_mut() {
+                Some((object, depth)) if *object == hit.object => *depth = depth.max(hit.depth),
+                _ => out.push((hit.object, hit.depth)),
             }
         }
         out
@@ -1243,44 +1048,6 @@ const ACTIVE_REFRESH_STEPS: u64 = 50;
 /// Rapier's length unit: its tolerances scale with it, and the objects are millimetres to
 /// centimetres across.
 const LENGTH_UNIT_M: f64 = 0.01;
-
-/// Gauss–Seidel sweeps of the fingertip friction solve per step.
-const FRICTION_SWEEPS: usize = 20;
-
-/// A body's inverse mass and inertia seen from a contact point.
-struct BodyInertia {
-    inv_mass: f64,
-    inv_inertia_world: rapier3d::parry::utils::SdpMatrix3<f32>,
-    /// From the centre of mass to the contact point.
-    arm: Vector3<f64>,
-}
-
-impl BodyInertia {
-    fn of(body: &RigidBody, point: &Point3<f64>) -> Self {
-        Self {
-            inv_mass: 1.0 / f64::from(body.mass()).max(1e-9),
-            inv_inertia_world: body.mass_properties().effective_world_inv_inertia,
-            arm: point.coords - vector_from_rapier(body.center_of_mass()),
-        }
-    }
-
-    fn inv_inertia(&self, torque_impulse: &Vector3<f64>) -> Vector3<f64> {
-        vector_from_rapier(self.inv_inertia_world * vector_to_rapier(torque_impulse))
-    }
-
-    /// Mass of the body at the point along the unit direction `d`.
-    fn effective_mass(&self, d: &Vector3<f64>) -> f64 {
-        let rd = self.arm.cross(d);
-        1.0 / (self.inv_mass + rd.dot(&self.inv_inertia(&rd)))
-    }
-}
-
-/// The velocity of the point `p` of a body moving from `from` to `to` in `dt`.
-fn point_velocity(from: &Isometry3<f64>, to: &Isometry3<f64>, p: &Point3<f64>, dt: f64) -> Vector3<f64> {
-    let v = (to.translation.vector - from.translation.vector) / dt;
-    let omega = (to.rotation * from.rotation.inverse()).scaled_axis() / dt;
-    v + omega.cross(&(p.coords - to.translation.vector))
-}
 
 fn home_flange(config: &WorldConfig) -> Isometry3<f64> {
     let down = pinch_control::grasp::gripper_orientation(0.0);
