@@ -111,6 +111,11 @@ struct GraspArgs {
     /// DenseTact calibration file (TOML or JSON; default: the built-in one).
     #[arg(long)]
     calibration: Option<PathBuf>,
+    /// The physics world's parameters (TOML, the fields of `WorldConfig`, as the `[world]`
+    /// section of `pinch demo --config`), e.g. `[gel]` `damping_s_m = 0.5`; the seed is --seed's
+    /// and the pile --objects'.
+    #[arg(long)]
+    world: Option<PathBuf>,
 }
 
 pub fn run(args: Args) -> anyhow::Result<()> {
@@ -130,17 +135,18 @@ struct InhandReport {
     trials: Vec<InHandTrial>,
 }
 
-/// The in-hand trials' world: `--world FILE` or the defaults, with the trials' seed and no pile.
-fn trial_world(path: Option<&Path>, seed: u64) -> anyhow::Result<WorldConfig> {
+/// The world of `--world FILE`, or the defaults, with the command's seed and pile: the file may
+/// set neither (`pile_is` says why it may not set the pile).
+fn world_config(path: Option<&Path>, seed: u64, pile: PileSpec, pile_is: &str) -> anyhow::Result<WorldConfig> {
     let Some(path) = path else {
-        return Ok(WorldConfig { seed, pile: PileSpec(Vec::new()), ..WorldConfig::default() });
+        return Ok(WorldConfig { seed, pile, ..WorldConfig::default() });
     };
     let origin = || format!("--world {}", path.display());
     let table = super::toml_table(path, &origin())?;
-    for (key, why) in [("seed", "is set by --seed"), ("pile", "has no place in the trials, which run without a pile")] {
+    for (key, why) in [("seed", "is set by --seed"), ("pile", pile_is)] {
         anyhow::ensure!(!table.contains_key(key), "{}: `{key}` {why}", origin());
     }
-    let config = WorldConfig { seed, pile: PileSpec(Vec::new()), ..table.try_into().with_context(origin)? };
+    let config = WorldConfig { seed, pile, ..table.try_into().with_context(origin)? };
     config.validate().map_err(|e| anyhow::anyhow!("{}: {e}", origin()))?;
     Ok(config)
 }
@@ -163,7 +169,12 @@ fn inhand(args: InhandArgs) -> anyhow::Result<()> {
         anyhow::ensure!(!dir.exists(), "--dataset {}: already exists; write into a new folder", dir.display());
     }
     let calibration = super::calibration_or_default(args.calibration.as_deref(), "--calibration")?;
-    let world_config = trial_world(args.world.as_deref(), args.seed)?;
+    let world_config = world_config(
+        args.world.as_deref(),
+        args.seed,
+        PileSpec(Vec::new()),
+        "has no place in the trials, which run without a pile",
+    )?;
     let mut world = SimWorld::empty(world_config, calibration.clone()).context("building the empty simulated cell")?;
     let config = InHandTrialConfig {
         max_offset_m: args.max_offset_mm * 1e-3,
@@ -356,7 +367,7 @@ fn grasp(args: GraspArgs) -> anyhow::Result<()> {
         None => PileSpec::paper(),
     };
     let calibration = super::calibration_or_default(args.calibration.as_deref(), "--calibration")?;
-    let mut config = WorldConfig { seed: args.seed, pile: pile.clone(), ..WorldConfig::default() };
+    let mut config = world_config(args.world.as_deref(), args.seed, pile.clone(), "is set by --objects")?;
     config.camera.mount = camera_mount(args.camera_xyz_m.as_ref(), args.camera_rpy_deg.as_ref(), &config.camera.mount)?;
     let started = Instant::now();
     let mut world = SimWorld::new(config, calibration)

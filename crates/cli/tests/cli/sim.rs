@@ -139,3 +139,26 @@ fn inhand_trials_take_the_world_from_a_file() {
     let unknown = err("gravity = 1.0\n");
     assert!(unknown.contains(world_arg) && unknown.contains("gravity"), "{unknown}");
 }
+
+#[test]
+fn grasp_takes_the_world_from_a_file() {
+    let dir = tempfile::tempdir().unwrap();
+    let world = dir.path().join("world.toml");
+    let world_arg = world.to_str().unwrap();
+    let grasp = |text: &str| {
+        std::fs::write(&world, text).unwrap();
+        let args = ["sim", "grasp", "--attempts", "1", "--objects", "3:6,1:12", "--no-inhand", "--json"];
+        pinch(&[&args[..], &["--world", world_arg]].concat())
+    };
+    // One object per drop batch: 18 batches of 0.25 s each before the pile settles.
+    let out = grasp("drop_batch = 1\n[gel]\ndamping_s_m = 0.5\n");
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let report: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let settled_s = report["settle"]["simulated_s"].as_f64().unwrap();
+    assert!(settled_s >= 18.0 * 0.25 - 1e-6, "the file's drop_batch sets the drops: {settled_s} s");
+
+    let piled = stderr(&grasp("pile = \"3:2\"\n"));
+    assert!(piled.contains(world_arg) && piled.contains("`pile` is set by --objects"), "{piled}");
+    let bad = stderr(&grasp("[gel]\ndamping_s_m = -1.0\n"));
+    assert!(bad.contains(world_arg) && bad.contains("damping_s_m"), "{bad}");
+}
