@@ -122,10 +122,14 @@ impl LinearisedNormal {
     /// The law at `depth_m` (see [`GelContactParams::elastic_force_n`] for the arguments).
     pub fn at(params: &GelContactParams, depth_m: f64, gel_radius_m: f64, object_radius_m: f64, travel_m: f64) -> Self {
         let elastic_n = params.elastic_force_n(depth_m, gel_radius_m, object_radius_m, travel_m);
-        // Hertz F ∝ δ^{3/2} gives dF/dδ = 3F/2δ inside the travel; the core adds its own slope.
+        // Hertz F ∝ δ^{3/2} gives dF/dδ = 3F/2δ inside the travel; beyond it the core adds its
+        // own slope, and the Hertz part is the force at the travel.
         let gel_depth = depth_m.min(travel_m);
-        let hertz_n = params.elastic_force_n(gel_depth, gel_radius_m, object_radius_m, travel_m);
-        let core_n_m = if depth_m > travel_m { params.core_stiffness_n_m } else { 0.0 };
+        let (hertz_n, core_n_m) = if depth_m > travel_m {
+            (params.elastic_force_n(travel_m, gel_radius_m, object_radius_m, travel_m), params.core_stiffness_n_m)
+        } else {
+            (elastic_n, 0.0)
+        };
         let stiffness_n_m = if gel_depth > 0.0 { 1.5 * hertz_n / gel_depth + core_n_m } else { 0.0 };
         Self { elastic_n, stiffness_n_m, damping_n_s_m: params.damping_s_m * elastic_n }
     }
