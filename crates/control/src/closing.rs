@@ -1,5 +1,6 @@
 //! Closing the fingers under tactile feedback, the grasp's `close` step (paper §III-C) done by
-//! touch: the fingers close in steps until the right fingertip senses a pinch, instead of
+//! touch: the fingers close in steps until both fingertips (or the right one, the paper's only
+//! sensor) sense a pinch, instead of
 //! closing to a fixed separation. The same [`TactileClosing`] drives the pipeline's `grasp`
 //! state on any gripper and the simulated attempts of `pinch sim grasp`; the caller supplies
 //! how to close to a separation and whether a pinch is sensed, so this module talks to no
@@ -10,7 +11,8 @@ use pinch_core::params::first_not_positive;
 use serde::{Deserialize, Serialize};
 
 /// Closing under tactile feedback: the fingers close in small steps from `start_separation_m`
-/// and stop once the right fingertip's perception finds a cluster, then squeeze `squeeze_m`
+/// and stop once perception finds a cluster inside the pinch cone on both fingertips (or on
+/// the right one: `pinch_on_both_fingertips`), then squeeze `squeeze_m`
 /// further (never past `closed_posture`). Stopping at the first sensed contact keeps the gels'
 /// overlap — the lens in which anything is pinched — as small as the held object allows,
 /// instead of squeezing a clump to a fixed separation (the XL430s' current limit does the same
@@ -48,6 +50,19 @@ pub struct TactileClosing {
     /// (Counting a cluster only once it had deepened by 1 mm held clumps of 2–5 screws in 3 of
     /// 5 attempts.)
     pub pinch_cone_rad: Option<f64>,
+    /// Whether a pinch needs a cluster inside the cone on both fingertips, not on the right one
+    /// only (the paper's single sensor; pinch's use of the second sensor, the paper's future
+    /// work). An object held between the fingertips dents both gels alike, since the forces on
+    /// it balance; a pile object pushed against one gel from below or the side dents that gel
+    /// alone, and stopped the right-only closing at its start (34 of the 36 failed grasps of
+    /// `pinch sim grasp --attempts 100 --seed 1`). Callers with one sensor (the pipeline in
+    /// single-sensor mode, `pinch sim grasp --one-sensor`) read the right fingertip whatever
+    /// this says. Measured against the right one alone: `pinch sim grasp --attempts 100 --seed
+    /// 1` sensed 73 grasps against 64 (single objects 34 against 33, two or more 39 against
+    /// 33), seed 2 (30 attempts) 25 against 22; `pinch demo --attempts 30` on seeds 0 and 1
+    /// failed 5 grasps against 10, lost 10 objects in control against 16, and sorted 15 right
+    /// against 13.
+    pub pinch_on_both_fingertips: bool,
     /// When nothing is sensed after the lift although the closing had stopped at a sensed
     /// pinch, close by touch again from there: an object lifted lightly held relaxes below
     /// perception's 3 mm and would count as a failed grasp, then fall back into the bowl when
@@ -102,6 +117,12 @@ impl TactileClosing {
         // A contact at the hemisphere centre has no direction: never a pinch.
         contact_m.coords.norm() > 0.0 && contact_m.coords.angle(&Vector3::z()) <= cone
     }
+
+    /// Whether one fingertip's clusters, given by their contact estimates, sense a pinch: any
+    /// of them inside the cone.
+    pub fn senses_pinch<'a>(&self, contacts_m: impl IntoIterator<Item = &'a Point3<f64>>) -> bool {
+        contacts_m.into_iter().any(|p| self.counts_as_pinch(p))
+    }
 }
 
 impl Default for TactileClosing {
@@ -112,6 +133,7 @@ impl Default for TactileClosing {
             step_m: 0.001,
             squeeze_m: 0.0,
             pinch_cone_rad: Some(45f64.to_radians()),
+            pinch_on_both_fingertips: true,
             regrip_after_lift: true,
         }
     }
@@ -220,6 +242,15 @@ mod tests {
         assert!(!nothing.contact && nothing.closed_to_m == closing.min_separation_m);
         assert!(commanded.iter().all(|&s| s >= closing.min_separation_m));
         assert_eq!(nothing.describe(), " (no pinch contact down to 26.0 mm)");
+    }
+
+    #[test]
+    fn a_fingertip_senses_a_pinch_when_any_cluster_is_inside_the_cone() {
+        let closing = TactileClosing::default();
+        let (apex, underside) = (Point3::new(0.0, 0.003, 0.015), Point3::new(0.0, 0.015, 0.002));
+        assert!(closing.senses_pinch([&underside, &apex]));
+        assert!(!closing.senses_pinch([&underside]));
+        assert!(!closing.senses_pinch(std::iter::empty()), "no cluster, no pinch");
     }
 
     #[test]

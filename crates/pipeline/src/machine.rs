@@ -376,15 +376,20 @@ impl Pipeline {
     }
 
     /// See [`TactileClosing`]. Each right-sensor capture lets the fingers move for one frame.
-    /// Contact is a cluster on the right fingertip inside the pinch cone. Returns where the
-    /// closing stopped.
+    /// Contact is a cluster on the right fingertip inside the pinch cone, and on the left one
+    /// too with [`TactileClosing::pinch_on_both_fingertips`] and `use_both_sensors`. Returns
+    /// where the closing stopped.
     fn close_until_sensed(&mut self, closing: &TactileClosing) -> Result<ClosingOutcome, PipelineError> {
+        let both = closing.pinch_on_both_fingertips && self.config.use_both_sensors;
         let outcome = closing.close(
             self,
             |pipeline, separation| pipeline.close_to(separation),
             |pipeline| {
-                let (_, perception) = pipeline.sense(Fingertip::Right, State::Grasp)?;
-                Ok(perception.clusters.iter().any(|c| closing.counts_as_pinch(&c.contact_m)))
+                let mut pinched = |tip| -> Result<bool, PipelineError> {
+                    let (_, perception) = pipeline.sense(tip, State::Grasp)?;
+                    Ok(closing.senses_pinch(perception.clusters.iter().map(|c| &c.contact_m)))
+                };
+                Ok(pinched(Fingertip::Right)? && (!both || pinched(Fingertip::Left)?))
             },
         )?;
         tracing::debug!(contact_at_m = outcome.sensed_at_m, squeezed_to_m = outcome.closed_to_m, "tactile closing");

@@ -393,6 +393,35 @@ fn the_default_closing_stops_where_it_senses_the_pinch() {
 }
 
 #[test]
+fn a_closing_on_both_fingertips_waits_for_the_left_one_too() {
+    let pinched = Touch::Dent { offset_rad: 20f64.to_radians() };
+    let script = || Script {
+        camera: vec![true],
+        right: vec![pinched, pinched, pinched, CENTRED],
+        labels: vec![5],
+        fail_on_move: None,
+    };
+    for (both_sensors, expected, why) in [
+        (true, [0.040, 0.039, 0.038, 0.038], "the left gel touched at 38 mm"),
+        (false, [0.040, 0.040, 0.040, 0.040], "one sensor: the right gel's pinch at 40 mm is enough"),
+    ] {
+        let log = Log::default();
+        let mut p = pipeline(script(), &log);
+        p.cell.left_sensor = Box::new(ScriptedSensor {
+            calibration: Calibration::densetact_default(),
+            script: vec![Touch::Nothing, Touch::Nothing, pinched].into(),
+            last: Touch::Nothing,
+        });
+        p.config.use_both_sensors = both_sensors;
+        p.config.tactile_closing = Some(TactileClosing { pinch_on_both_fingertips: true, ..TactileClosing::default() });
+        let (record, _) = p.run_attempt(0, Start::Initial);
+        assert_eq!(record.outcome, Outcome::Sorted { label: 5 }, "{why}");
+        let stop = if both_sensors { 3 } else { 1 };
+        assert_closing_targets(&log, &expected[..stop + 1], why);
+    }
+}
+
+#[test]
 fn a_pinch_sensed_while_closing_but_not_after_the_lift_is_closed_on_again() {
     let pinched = Touch::Dent { offset_rad: 20f64.to_radians() };
     let nothing = Touch::Nothing;

@@ -179,7 +179,8 @@ fn bins(world: &SimWorld) -> BinLayout {
 
 /// The tactile closing of the run (None: close to a fixed separation).
 fn closing(args: &Args, config: &DemoConfig) -> Option<TactileClosing> {
-    (!args.position_closing).then_some(config.closing)
+    let both = config.closing.pinch_on_both_fingertips && !args.one_sensor;
+    (!args.position_closing).then_some(TactileClosing { pinch_on_both_fingertips: both, ..config.closing })
 }
 
 /// The closing in the run header, with the parameters a resume must not change.
@@ -187,7 +188,8 @@ fn closing_name(closing: Option<&TactileClosing>) -> String {
     let Some(closing) = closing else { return "position".into() };
     let cone = closing.pinch_cone_rad.map_or(String::new(), |c| format!("-cone{:.0}", c.to_degrees()));
     let regrip = if closing.regrip_after_lift { "-regrip" } else { "" };
-    format!("tactile{cone}-squeeze{:.1}mm{regrip}", closing.squeeze_m * 1e3)
+    let both = if closing.pinch_on_both_fingertips { "-both" } else { "" };
+    format!("tactile{cone}{both}-squeeze{:.1}mm{regrip}", closing.squeeze_m * 1e3)
 }
 
 fn pipeline_config(world: &SimWorld, args: &Args, config: &DemoConfig) -> anyhow::Result<PipelineConfig> {

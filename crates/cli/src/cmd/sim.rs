@@ -96,9 +96,13 @@ struct GraspArgs {
     #[arg(long)]
     close_separation_mm: Option<f64>,
     /// Close straight to --close-separation-mm instead of closing by touch (the pipeline's
-    /// tactile closing, the default: stop where the right fingertip first senses a pinch).
+    /// tactile closing, the default: stop where both fingertips first sense a pinch).
     #[arg(long)]
     position_closing: bool,
+    /// Close by the right fingertip's touch alone, the paper's single sensor (default: stop
+    /// only once both fingertips sense the pinch).
+    #[arg(long)]
+    one_sensor: bool,
     /// How far below the pile's highest point the tool point aims, millimetres.
     #[arg(long)]
     grasp_depth_mm: Option<f64>,
@@ -385,7 +389,11 @@ fn grasp(args: GraspArgs) -> anyhow::Result<()> {
     attempt.closing = if args.position_closing {
         None
     } else {
-        let closing = TactileClosing { min_separation_m: attempt.close_separation_m, ..TactileClosing::default() };
+        let closing = TactileClosing {
+            min_separation_m: attempt.close_separation_m,
+            pinch_on_both_fingertips: !args.one_sensor,
+            ..TactileClosing::default()
+        };
         closing.validate().map_err(|e| anyhow::anyhow!("--close-separation-mm: {e}"))?;
         Some(closing)
     };
@@ -426,7 +434,8 @@ fn grasp(args: GraspArgs) -> anyhow::Result<()> {
     }
     let closing = match &attempt.closing {
         Some(c) => format!(
-            "by touch from {:.1} to at most {:.1} mm in {:.1} mm steps{}",
+            "by touch of {} from {:.1} to at most {:.1} mm in {:.1} mm steps{}",
+            if c.pinch_on_both_fingertips { "both fingertips" } else { "the right fingertip" },
             c.start_separation_m * 1e3,
             c.min_separation_m * 1e3,
             c.step_m * 1e3,

@@ -194,7 +194,8 @@ pub(super) fn set_fingers(world: &mut SimWorld, separation_m: f64, config: &Atte
     }
 }
 
-/// Closes the fingers until the simulated right fingertip senses a pinch ([`TactileClosing`]).
+/// Closes the fingers until the simulated right fingertip (and the left one, with
+/// [`TactileClosing::pinch_on_both_fingertips`]) senses a pinch.
 pub(super) fn close_by_touch(
     world: &mut SimWorld,
     tools: &AttemptTools,
@@ -208,10 +209,36 @@ pub(super) fn close_by_touch(
             set_fingers(world, separation, config).map_err(|e| WorldError::Config(format!("attempt {index}: {e}")))
         },
         |world| {
-            let perception = tools.perceive(&world.render_fingertip(0, &config.render)?)?;
-            Ok(perception.clusters.iter().any(|c| closing.counts_as_pinch(&c.contact_m)))
+            let pinched = |side| -> Result<bool, WorldError> {
+                let perception = tools.perceive(&world.render_fingertip(side, &config.render)?)?;
+                log_closing_clusters(world, side, &perception);
+                Ok(closing.senses_pinch(perception.clusters.iter().map(|c| &c.contact_m)))
+            };
+            Ok(pinched(0)? && (!closing.pinch_on_both_fingertips || pinched(1)?))
         },
     )
+}
+
+/// A debug event per closing frame: each cluster's contact estimate as its angle off the gel's
+/// apex and its elevation in `W` (negative: below the hemisphere's centre, towards the pile),
+/// degrees, with its deformation depth, millimetres.
+fn log_closing_clusters(world: &SimWorld, side: usize, perception: &Perception) {
+    if !tracing::enabled!(tracing::Level::DEBUG) {
+        return;
+    }
+    let (right, left) = world.gripper().fingertips_w();
+    let tip = if side == 0 { right } else { left };
+    let clusters: Vec<[f64; 3]> = perception
+        .clusters
+        .iter()
+        .map(|c| {
+            let off_apex = off_apex_rad(&c.contact_m).to_degrees();
+            let elevation = (tip.rotation * c.contact_m.coords).normalize().z.asin().to_degrees();
+            [off_apex.round(), elevation.round(), (c.deformation_depth_m * 1e4).round() / 10.0]
+        })
+        .collect();
+    let separation_mm = (right.translation.vector - left.translation.vector).norm() * 1e3;
+    tracing::debug!(side, separation_mm, ?clusters, "closing frame");
 }
 
 /// Lets the lifted grasp settle, then reads both fingertips: the sensed outcome (a cluster on
