@@ -1,13 +1,13 @@
 //! Closing the fingers under tactile feedback, the grasp's `close` step (paper §III-C) done by
 //! touch: the fingers close in steps until both fingertips (or the right one, the paper's only
-//! sensor) sense a pinch, instead of
-//! closing to a fixed separation. The same [`TactileClosing`] drives the pipeline's `grasp`
-//! state on any gripper and the simulated attempts of `pinch sim grasp`; the caller supplies
-//! how to close to a separation and whether a pinch is sensed, so this module talks to no
-//! device.
+//! sensor) sense a pinch, instead of closing to a fixed separation. The same [`TactileClosing`]
+//! drives the pipeline's `grasp` state on any gripper and the simulated attempts of `pinch sim
+//! grasp`; the caller supplies how to close to a separation and whether a fingertip senses a
+//! pinch, so this module talks to no device.
 
 use nalgebra::{Point3, Vector3};
 use pinch_core::params::first_not_positive;
+use pinch_kinematics::Side;
 use serde::{Deserialize, Serialize};
 
 /// Closing under tactile feedback: the fingers close in small steps from `start_separation_m`
@@ -54,10 +54,11 @@ pub struct TactileClosing {
     /// only (the paper's single sensor; pinch's use of the second sensor, the paper's future
     /// work). An object held between the fingertips dents both gels alike, since the forces on
     /// it balance; a pile object pushed against one gel from below or the side dents that gel
-    /// alone, and stopped the right-only closing at its start (34 of the 36 failed grasps of
-    /// `pinch sim grasp --attempts 100 --seed 1`). Callers with one sensor (the pipeline in
-    /// single-sensor mode, `pinch sim grasp --one-sensor`) read the right fingertip whatever
-    /// this says. Measured against the right one alone: `pinch sim grasp --attempts 100 --seed
+    /// alone, and stopped the right-only closing early (34 of the 36 failed grasps of `pinch sim
+    /// grasp --attempts 100 --seed 1` stopped at 33–40 mm, 20 of them at the start). The
+    /// pipeline in single-sensor mode reads the right fingertip whatever this says, and `pinch
+    /// sim grasp --one-sensor` and `pinch demo --one-sensor` clear it. Measured against the
+    /// right one alone: `pinch sim grasp --attempts 100 --seed
     /// 1` sensed 73 grasps against 64 (single objects 34 against 33, two or more 39 against
     /// 33), seed 2 (30 attempts) 25 against 22; `pinch demo --attempts 30` on seeds 0 and 1
     /// failed 5 grasps against 10, lost 10 objects in control against 16, and sorted 15 right
@@ -176,20 +177,23 @@ impl TactileClosing {
             .then_some(TactileClosing { start_separation_m: next.max(self.min_separation_m), ..*self })
     }
 
-    /// Runs the closing on `cell` (whatever owns the gripper and the right sensor):
+    /// Runs the closing on `cell` (whatever owns the gripper and the fingertip sensors):
     /// `close_to(cell, separation)` moves the fingers (and lets them settle, or move for one
-    /// sensor frame), `pinch_sensed(cell)` reads the right fingertip (typically: perception
-    /// finds a cluster whose contact estimate [`Self::counts_as_pinch`]).
+    /// sensor frame), `senses_pinch(cell, side)` reads one fingertip (typically: perception
+    /// finds a cluster whose contact estimate [`Self::counts_as_pinch`]). The right fingertip is
+    /// read at every step, the left one (with `pinch_on_both_fingertips`) only after the right
+    /// one sensed a pinch.
     pub fn close<C, E>(
         &self,
         cell: &mut C,
         mut close_to: impl FnMut(&mut C, f64) -> Result<(), E>,
-        mut pinch_sensed: impl FnMut(&mut C) -> Result<bool, E>,
+        mut senses_pinch: impl FnMut(&mut C, Side) -> Result<bool, E>,
     ) -> Result<ClosingOutcome, E> {
         let mut separation = self.start_separation_m;
         let contact = loop {
             close_to(cell, separation)?;
-            let sensed = pinch_sensed(cell)?;
+            let sensed =
+                senses_pinch(cell, Side::Right)? && (!self.pinch_on_both_fingertips || senses_pinch(cell, Side::Left)?);
             if sensed || separation <= self.min_separation_m {
                 break sensed;
             }
@@ -205,21 +209,52 @@ impl TactileClosing {
 mod tests {
     use super::*;
 
-    /// A scripted right fingertip that senses a pinch once the fingers are at or inside
-    /// `contact_at_m`; records every commanded separation.
+    /// Scripted fingertips that sense a pinch once the fingers are at or inside `contact_at_m`;
+    /// records every commanded separation.
     fn run(closing: &TactileClosing, contact_at_m: f64) -> (ClosingOutcome, Vec<f64>) {
-        let mut commanded: Vec<f64> = Vec::new();
+        let (outcome, commanded, _) = run_sides(closing, contact_at_m, contact_at_m);
+        (outcome, commanded)
+    }
+
+    /// The same with the right and the left fingertip touching at their own separations; also
+    /// returns which fingertip was read at each step.
+    fn run_sides(closing: &TactileClosing, right_at_m: f64, left_at_m: f64) -> (ClosingOutcome, Vec<f64>, Vec<Side>) {
+        let mut cell: (Vec<f64>, Vec<Side>) = Default::default();
         let outcome = closing
             .close(
-                &mut commanded,
-                |commanded, s| {
+                &mut cell,
+                |(commanded, _), s| {
                     commanded.push(s);
                     Ok::<_, ()>(())
                 },
-                |commanded| Ok(*commanded.last().unwrap() <= contact_at_m + 1e-12),
+                |(commanded, read), side| {
+                    read.push(side);
+                    let at = if side == Side::Right { right_at_m } else { left_at_m };
+                    Ok(*commanded.last().unwrap() <= at + 1e-12)
+                },
             )
             .unwrap();
-        (outcome, commanded)
+        (outcome, cell.0, cell.1)
+    }
+
+    #[test]
+    fn on_both_fingertips_the_closing_waits_for_the_second_and_reads_the_left_only_after_the_right() {
+        let both = TactileClosing::default();
+        let (outcome, _, read) = run_sides(&both, 0.0385, 0.0365);
+        assert!((outcome.sensed_at_m - 0.036).abs() < 1e-9, "the left touched last, at 36 mm: {outcome:?}");
+        use Side::{Left, Right};
+        assert_eq!(
+            read,
+            [Right, Right, Right, Left, Right, Left, Right, Left],
+            "40, 39 mm: right only; 38–36 mm: both"
+        );
+        let (left_first, _, _) = run_sides(&both, 0.0345, 0.0385);
+        assert!((left_first.sensed_at_m - 0.034).abs() < 1e-9, "the right touched last, at 34 mm: {left_first:?}");
+
+        let right_only = TactileClosing { pinch_on_both_fingertips: false, ..both };
+        let (outcome, _, read) = run_sides(&right_only, 0.0385, 0.0365);
+        assert!((outcome.sensed_at_m - 0.038).abs() < 1e-9, "{outcome:?}");
+        assert!(read.iter().all(|&side| side == Right));
     }
 
     #[test]
@@ -281,7 +316,7 @@ mod tests {
                 *calls += 1;
                 if *calls == 3 { Err("servo overload") } else { Ok(()) }
             },
-            |_| Ok(false),
+            |_, _| Ok(false),
         );
         assert_eq!(result, Err("servo overload"));
     }

@@ -375,21 +375,21 @@ impl Pipeline {
         self.cell.gripper.set_joint_targets(&q).map_err(device(State::Grasp))
     }
 
-    /// See [`TactileClosing`]. Each right-sensor capture lets the fingers move for one frame.
-    /// Contact is a cluster on the right fingertip inside the pinch cone, and on the left one
-    /// too with [`TactileClosing::pinch_on_both_fingertips`] and `use_both_sensors`. Returns
-    /// where the closing stopped.
+    /// See [`TactileClosing`]. Each sensor capture lets the fingers move for one frame, so the
+    /// left fingertip, read after the right one has sensed a pinch, is a frame later. Contact is
+    /// a cluster inside the pinch cone on the right fingertip, and on the left one too with
+    /// [`TactileClosing::pinch_on_both_fingertips`] and `use_both_sensors`. Returns where the
+    /// closing stopped.
     fn close_until_sensed(&mut self, closing: &TactileClosing) -> Result<ClosingOutcome, PipelineError> {
         let both = closing.pinch_on_both_fingertips && self.config.use_both_sensors;
+        let closing = TactileClosing { pinch_on_both_fingertips: both, ..*closing };
         let outcome = closing.close(
             self,
             |pipeline, separation| pipeline.close_to(separation),
-            |pipeline| {
-                let mut pinched = |tip| -> Result<bool, PipelineError> {
-                    let (_, perception) = pipeline.sense(tip, State::Grasp)?;
-                    Ok(closing.senses_pinch(perception.clusters.iter().map(|c| &c.contact_m)))
-                };
-                Ok(pinched(Fingertip::Right)? && (!both || pinched(Fingertip::Left)?))
+            |pipeline, side| {
+                let tip = if side == Side::Right { Fingertip::Right } else { Fingertip::Left };
+                let (_, perception) = pipeline.sense(tip, State::Grasp)?;
+                Ok(closing.senses_pinch(perception.clusters.iter().map(|c| &c.contact_m)))
             },
         )?;
         tracing::debug!(contact_at_m = outcome.sensed_at_m, squeezed_to_m = outcome.closed_to_m, "tactile closing");

@@ -395,30 +395,35 @@ fn the_default_closing_stops_where_it_senses_the_pinch() {
 #[test]
 fn a_closing_on_both_fingertips_waits_for_the_left_one_too() {
     let pinched = Touch::Dent { offset_rad: 20f64.to_radians() };
-    let script = || Script {
-        camera: vec![true],
-        right: vec![pinched, pinched, pinched, CENTRED],
-        labels: vec![5],
-        fail_on_move: None,
-    };
-    for (both_sensors, expected, why) in [
-        (true, [0.040, 0.039, 0.038, 0.038], "the left gel touched at 38 mm"),
-        (false, [0.040, 0.040, 0.040, 0.040], "one sensor: the right gel's pinch at 40 mm is enough"),
-    ] {
+    let nothing = Touch::Nothing;
+    // The right fingertip senses from 39 mm on; the left one is read only then, and senses
+    // from its second reading (38 mm) on.
+    let run = |both_sensors: bool, on_both: bool| {
         let log = Log::default();
-        let mut p = pipeline(script(), &log);
+        let script = Script {
+            camera: vec![true],
+            right: vec![nothing, pinched, pinched, CENTRED],
+            labels: vec![5],
+            fail_on_move: None,
+        };
+        let mut p = pipeline(script, &log);
         p.cell.left_sensor = Box::new(ScriptedSensor {
             calibration: Calibration::densetact_default(),
-            script: vec![Touch::Nothing, Touch::Nothing, pinched].into(),
-            last: Touch::Nothing,
+            script: vec![nothing, pinched].into(),
+            last: nothing,
         });
         p.config.use_both_sensors = both_sensors;
-        p.config.tactile_closing = Some(TactileClosing { pinch_on_both_fingertips: true, ..TactileClosing::default() });
+        p.config.tactile_closing =
+            Some(TactileClosing { pinch_on_both_fingertips: on_both, ..TactileClosing::default() });
         let (record, _) = p.run_attempt(0, Start::Initial);
-        assert_eq!(record.outcome, Outcome::Sorted { label: 5 }, "{why}");
-        let stop = if both_sensors { 3 } else { 1 };
-        assert_closing_targets(&log, &expected[..stop + 1], why);
-    }
+        assert_eq!(record.outcome, Outcome::Sorted { label: 5 });
+        log
+    };
+    let both = [0.040, 0.039, 0.038, 0.038];
+    assert_closing_targets(&run(true, true), &both, "the left gel senses the pinch at 38 mm");
+    let right = [0.040, 0.039, 0.039];
+    assert_closing_targets(&run(false, true), &right, "one sensor: the right gel's pinch at 39 mm is enough");
+    assert_closing_targets(&run(true, false), &right, "both sensors, closing on the right one alone");
 }
 
 #[test]

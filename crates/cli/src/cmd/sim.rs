@@ -100,7 +100,9 @@ struct GraspArgs {
     #[arg(long)]
     position_closing: bool,
     /// Close by the right fingertip's touch alone, the paper's single sensor (default: stop
-    /// only once both fingertips sense the pinch).
+    /// only once both fingertips sense the pinch). It changes the closing only: the grasp is
+    /// sensed on either fingertip and in-hand control runs on the right one either way, and
+    /// --position-closing reads no sensor.
     #[arg(long)]
     one_sensor: bool,
     /// How far below the pile's highest point the tool point aims, millimetres.

@@ -19,6 +19,7 @@ use pinch_control::grasp::{
     ApproachStage, ApproachStep, BowlRegion, GraspConfig, GraspPlan, approach_waypoints, plan_grasp,
 };
 use pinch_control::inhand::{ContactMeasurement, InHandConfig, InHandController, off_apex_rad};
+use pinch_kinematics::Side;
 use pinch_tactile::{Perceiver, Perception, PerceptionConfig};
 use serde::Serialize;
 use std::path::Path;
@@ -208,13 +209,11 @@ pub(super) fn close_by_touch(
         |world, separation| {
             set_fingers(world, separation, config).map_err(|e| WorldError::Config(format!("attempt {index}: {e}")))
         },
-        |world| {
-            let pinched = |side| -> Result<bool, WorldError> {
-                let perception = tools.perceive(&world.render_fingertip(side, &config.render)?)?;
-                log_closing_clusters(world, side, &perception);
-                Ok(closing.senses_pinch(perception.clusters.iter().map(|c| &c.contact_m)))
-            };
-            Ok(pinched(0)? && (!closing.pinch_on_both_fingertips || pinched(1)?))
+        |world, side| {
+            let side = usize::from(side == Side::Left);
+            let perception = tools.perceive(&world.render_fingertip(side, &config.render)?)?;
+            log_closing_clusters(world, side, &perception);
+            Ok(closing.senses_pinch(perception.clusters.iter().map(|c| &c.contact_m)))
         },
     )
 }
