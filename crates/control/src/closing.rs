@@ -1,6 +1,6 @@
 //! Closing the fingers under tactile feedback, the grasp's `close` step (paper §III-C) done by
-//! touch: the fingers close in steps until both fingertips (or the right one, the paper's only
-//! sensor) sense a pinch, instead of closing to a fixed separation. The same [`TactileClosing`]
+//! touch: the fingers close in steps until the right fingertip (the paper's only sensor; or
+//! both) senses a pinch, instead of closing to a fixed separation. The same [`TactileClosing`]
 //! drives the pipeline's `grasp` state on any gripper and the simulated attempts of `pinch sim
 //! grasp`; the caller supplies how to close to a separation and whether a fingertip senses a
 //! pinch, so this module talks to no device.
@@ -11,8 +11,8 @@ use pinch_kinematics::Side;
 use serde::{Deserialize, Serialize};
 
 /// Closing under tactile feedback: the fingers close in small steps from `start_separation_m`
-/// and stop once perception finds a cluster inside the pinch cone on both fingertips (or on
-/// the right one: `pinch_on_both_fingertips`), then squeeze `squeeze_m`
+/// and stop once perception finds a cluster inside the pinch cone on the right fingertip (or
+/// on both: `pinch_on_both_fingertips`), then squeeze `squeeze_m`
 /// further (never past `closed_posture`). Stopping at the first sensed contact keeps the gels'
 /// overlap — the lens in which anything is pinched — as small as the held object allows,
 /// instead of squeezing a clump to a fixed separation (the XL430s' current limit does the same
@@ -52,17 +52,18 @@ pub struct TactileClosing {
     pub pinch_cone_rad: Option<f64>,
     /// Whether a pinch needs a cluster inside the cone on both fingertips, not on the right one
     /// only (the paper's single sensor; pinch's use of the second sensor, the paper's future
-    /// work). An object held between the fingertips dents both gels alike, since the forces on
-    /// it balance; a pile object pushed against one gel from below or the side dents that gel
-    /// alone, and stopped the right-only closing early (34 of the 36 failed grasps of `pinch sim
-    /// grasp --attempts 100 --seed 1` stopped at 33–40 mm, 20 of them at the start). The
-    /// pipeline in single-sensor mode reads the right fingertip whatever this says, and `pinch
-    /// sim grasp --one-sensor` and `pinch demo --one-sensor` clear it. Measured against the
-    /// right one alone: `pinch sim grasp --attempts 100 --seed
-    /// 1` sensed 73 grasps against 64 (single objects 34 against 33, two or more 39 against
-    /// 33), seed 2 (30 attempts) 25 against 22; `pinch demo --attempts 30` on seeds 0 and 1
-    /// failed 5 grasps against 10, lost 10 objects in control against 16, and sorted 15 right
-    /// against 13.
+    /// work). Off by default. An object held between the fingertips dents both gels alike, since
+    /// the forces on it balance; a pile object pushed against one gel from below or the side
+    /// dents that gel alone, and stops the right-only closing early (34 of the 36 failed grasps
+    /// of `pinch sim grasp --attempts 100 --seed 1` stopped at 33–40 mm, 20 of them at the
+    /// start). The pipeline in single-sensor mode reads the right fingertip whatever this says,
+    /// and `pinch demo --one-sensor` clears it; `pinch sim grasp --both-fingertips` sets it.
+    /// Measured against the right one alone, it grasps more but sorts less, because the
+    /// closings it lets go on hold more objects: `pinch sim grasp --attempts 100 --seed 1`
+    /// sensed 73 grasps against 64 (single objects 34 against 33, two or more 39 against 33);
+    /// `pinch demo --attempts 225 --seed 0` failed 28 grasps against 47 but held two or more
+    /// objects in 78 against 51, and sorted 29 right (12.9 %) against 36 (16.0 %). (30-attempt
+    /// screens on seeds 0 and 1 had shown 15 right against 13.)
     pub pinch_on_both_fingertips: bool,
     /// When nothing is sensed after the lift although the closing had stopped at a sensed
     /// pinch, close by touch again from there: an object lifted lightly held relaxes below
@@ -134,7 +135,7 @@ impl Default for TactileClosing {
             step_m: 0.001,
             squeeze_m: 0.0,
             pinch_cone_rad: Some(45f64.to_radians()),
-            pinch_on_both_fingertips: true,
+            pinch_on_both_fingertips: false,
             regrip_after_lift: true,
         }
     }
@@ -239,7 +240,7 @@ mod tests {
 
     #[test]
     fn on_both_fingertips_the_closing_waits_for_the_second_and_reads_the_left_only_after_the_right() {
-        let both = TactileClosing::default();
+        let both = TactileClosing { pinch_on_both_fingertips: true, ..TactileClosing::default() };
         let (outcome, _, read) = run_sides(&both, 0.0385, 0.0365);
         assert!((outcome.sensed_at_m - 0.036).abs() < 1e-9, "the left touched last, at 36 mm: {outcome:?}");
         use Side::{Left, Right};

@@ -5,7 +5,7 @@
 //! - [`inhand`]: the paper's in-hand orientation controller (§III-D): a damped pseudo-inverse of
 //!   the 3×4 task Jacobian, a null-space joint-limit penalty and the θ_ab alignment law.
 //! - [`grasp`]: the grasp-pose choice from the wrist depth image (§III-C) and the approach.
-//! - [`closing`]: closing the fingers until both fingertips (or the right one) sense a pinch.
+//! - [`closing`]: closing the fingers until the right fingertip (or both) senses a pinch.
 //! - [`rolling`]: a kinematic rolling-contact model of an object pinched between the two
 //!   fingertips, to exercise the controller without the physics engine.
 

@@ -41,14 +41,14 @@ pub struct Args {
     /// The pile, LABEL:COUNT,… (default: the paper's 3:50,6:50,8:50,1:100,5:100,7:100).
     #[arg(long)]
     objects: Option<String>,
-    /// Use the right fingertip's sensor only, as the paper does: close until it senses a pinch,
-    /// act on its classification alone and end in-hand control when it loses the contact (both
-    /// fingertips by default: the closing waits for both, late fusion, and the left one leads
-    /// control while the right one sees nothing).
+    /// Use the right fingertip's sensor only, as the paper does: act on its classification alone
+    /// and end in-hand control when it loses the contact, and close on it alone even where the
+    /// config's `[closing]` asks for both (both fingertips by default: late fusion, and the left
+    /// one leads control while the right one sees nothing).
     #[arg(long)]
     one_sensor: bool,
     /// Close the fingers straight to a 26 mm separation instead of stopping at the first
-    /// pinch that both fingertips (the right one with --one-sensor) sense.
+    /// pinch the right fingertip (or both, as `[closing]` says) senses.
     #[arg(long)]
     position_closing: bool,
     /// Continue the records in --out (same seed, pile, model and sensor setting).

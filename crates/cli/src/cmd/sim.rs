@@ -96,15 +96,14 @@ struct GraspArgs {
     #[arg(long)]
     close_separation_mm: Option<f64>,
     /// Close straight to --close-separation-mm instead of closing by touch (the pipeline's
-    /// tactile closing, the default: stop where both fingertips first sense a pinch).
+    /// tactile closing, the default: stop where the right fingertip first senses a pinch).
     #[arg(long)]
     position_closing: bool,
-    /// Close by the right fingertip's touch alone, the paper's single sensor (default: stop
-    /// only once both fingertips sense the pinch). It changes the closing only: the grasp is
-    /// sensed on either fingertip and in-hand control runs on the right one either way, and
-    /// --position-closing reads no sensor.
+    /// Close until both fingertips sense the pinch (`TactileClosing::pinch_on_both_fingertips`;
+    /// default: the right one, the paper's single sensor). It changes the closing only: the grasp
+    /// is sensed on either fingertip and in-hand control runs on the right one either way.
     #[arg(long)]
-    one_sensor: bool,
+    both_fingertips: bool,
     /// How far below the pile's highest point the tool point aims, millimetres.
     #[arg(long)]
     grasp_depth_mm: Option<f64>,
@@ -393,7 +392,7 @@ fn grasp(args: GraspArgs) -> anyhow::Result<()> {
     } else {
         let closing = TactileClosing {
             min_separation_m: attempt.close_separation_m,
-            pinch_on_both_fingertips: !args.one_sensor,
+            pinch_on_both_fingertips: args.both_fingertips,
             ..TactileClosing::default()
         };
         closing.validate().map_err(|e| anyhow::anyhow!("--close-separation-mm: {e}"))?;

@@ -47,22 +47,23 @@ fn small_run_reports_json_and_records() {
     let report: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
     assert_eq!(report["attempts"], 1);
     assert!(report["success_rate"].as_f64().unwrap() >= 0.0);
-    assert!(report["closing"].as_str().unwrap().starts_with("by touch of both fingertips"), "{}", report["closing"]);
-    let attempt = record.join("attempt_0000");
-    assert!(attempt.join("wrist_depth.npy").exists() && attempt.join("outcome.json").exists());
-}
-
-#[test]
-fn one_sensor_closes_by_the_right_fingertip_alone() {
-    let args = ["sim", "grasp", "--attempts", "1", "--objects", "3:6,1:12", "--no-inhand", "--json", "--one-sensor"];
-    let out = pinch(&args);
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
-    let report: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
     assert!(
         report["closing"].as_str().unwrap().starts_with("by touch of the right fingertip"),
         "{}",
         report["closing"]
     );
+    let attempt = record.join("attempt_0000");
+    assert!(attempt.join("wrist_depth.npy").exists() && attempt.join("outcome.json").exists());
+}
+
+#[test]
+fn both_fingertips_closes_until_both_sense_the_pinch() {
+    let args =
+        ["sim", "grasp", "--attempts", "1", "--objects", "3:6,1:12", "--no-inhand", "--json", "--both-fingertips"];
+    let out = pinch(&args);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let report: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert!(report["closing"].as_str().unwrap().starts_with("by touch of both fingertips"), "{}", report["closing"]);
 }
 
 #[test]
