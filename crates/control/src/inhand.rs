@@ -25,8 +25,11 @@
 //! [`InHandController::step_sensed_by`] runs the same law on the left fingertip's measurement,
 //! reflected through the mirror plane, for when the right one sees no contact.
 //!
-//! Also beyond the paper, `view_edge_rad` stops the rolling once the contact estimate is that
-//! far from the sensing gel's apex. θ_ab does not change when a fingertip turns about its own
+//! Also beyond the paper, the loop runs at the sensor's 30 Hz by default, with per-step gains
+//! scaled to the paper's correction per second (see [`InHandConfig::dt_s`]).
+//!
+//! And `view_edge_rad` (measured below with the 10 Hz loop) stops the rolling once the contact
+//! estimate is that far from the sensing gel's apex. θ_ab does not change when a fingertip turns about its own
 //! centre while the object stays put (a, b and p_obj turn together), so the commanded ω only
 //! centres the object through the rolling and the tip translation it causes. In the physics
 //! world (`pinch sim inhand --trials 60 --seed 2`, screws 3, 6, 8 pinched up to 6 mm off
@@ -55,10 +58,19 @@ use thiserror::Error;
 #[serde(default, deny_unknown_fields)]
 pub struct InHandConfig {
     /// Diagonal of K_p for (y, θx, θz): the fraction of each error corrected per step. Default
-    /// (0.7, 0.3, 0.3), chosen on the rolling-contact model (`pinch control simulate`): 100 % of
-    /// 500 starts converge and the deformation stays within 0.35 mm of C_y.
+    /// (0.33, 0.112, 0.112): per step of [`Self::dt_s`], the correction that (0.7, 0.3, 0.3) made
+    /// per 0.1 s step, 1 − (1 − k)^(1/3). (0.7, 0.3, 0.3) was chosen at 10 Hz on the
+    /// rolling-contact model (`pinch control simulate`: 500 of 500 starts converge, median 13
+    /// steps, deformation within 0.26 mm of C_y); the default converges 500 of 500, median 34
+    /// steps (1.1 s against 1.3 s), within 0.39 mm.
     pub kp: [f64; 3],
-    /// Control period Δt, seconds. Default 0.1 (the paper's 10–13 Hz perception rate).
+    /// Control period Δt, seconds. Default 1/30 s, the DenseTact camera's frame rate: pinch's
+    /// perception takes under 2 ms a frame, so the loop runs at the sensor's rate instead of the
+    /// paper's 10–13 Hz, which its Python perception set. Against the 10 Hz loop (`kp = [0.7,
+    /// 0.3, 0.3]`, `dt_s = 0.1`, `max_steps = 200`, `max_joint_step_rad = 0.1`), `pinch demo
+    /// --attempts 100 --seed 0` sorted 31 right against 20 and lost 14 of 92 objects in control
+    /// against 16 of 84; `--attempts 60 --seed 1` sorted 17 against 14 and lost 9 of 51 against
+    /// 13 of 51.
     pub dt_s: f64,
     /// C_y: the deformation depth the grasp is held at, metres. Default 5 mm, above the 3 mm at
     /// which perception sees a contact and well inside the gel's 20 mm travel. In the simulated
@@ -80,9 +92,10 @@ pub struct InHandConfig {
     pub null_space_gain: f64,
     /// θ_ab below which the object counts as centred, radians. Default 1°.
     pub tolerance_rad: f64,
-    /// The loop helper fails after this many steps. Default 200 (20 s at 10 Hz).
+    /// The loop helper fails after this many steps. Default 600 (20 s at 30 Hz).
     pub max_steps: usize,
-    /// Largest joint change per step, radians; a larger step is scaled down as a whole. Default 0.1.
+    /// Largest joint change per step, radians; a larger step is scaled down as a whole. Default
+    /// 1/30 (1 rad/s, as 0.1 per 0.1 s step did).
     pub max_joint_step_rad: f64,
     /// Normalise v̂_rot to a unit axis (see the module docs). Default true.
     pub unit_rotation_axis: bool,
@@ -95,14 +108,14 @@ pub struct InHandConfig {
 impl Default for InHandConfig {
     fn default() -> Self {
         Self {
-            kp: [0.7, 0.3, 0.3],
-            dt_s: 0.1,
+            kp: [0.33, 0.112, 0.112],
+            dt_s: 1.0 / 30.0,
             target_deformation_m: 0.005,
             damping: 0.01,
             null_space_gain: 1.0,
             tolerance_rad: 1f64.to_radians(),
-            max_steps: 200,
-            max_joint_step_rad: 0.1,
+            max_steps: 600,
+            max_joint_step_rad: 1.0 / 30.0,
             unit_rotation_axis: true,
             view_edge_rad: None,
         }
@@ -469,7 +482,8 @@ mod tests {
         let after = c.gripper().fk(&step.targets).unwrap();
         let closing = after.right.translation.y - before.right.translation.y;
         // K_p,y of the 1.5 mm deformation error, towards the other finger.
-        assert!((closing - 0.7 * 0.0015).abs() < 1e-4, "right fingertip moved {closing} m in y");
+        let expected = c.config().kp[0] * 0.0015;
+        assert!((closing - expected).abs() < 1e-4, "right fingertip moved {closing} m in y, expected {expected}");
         assert!(after.left.translation.y < before.left.translation.y);
     }
 
@@ -488,7 +502,9 @@ mod tests {
         };
         let (theta0, theta1) = (angle(&before), angle(&after));
         assert!((theta0 - step.theta_ab_rad).abs() < 1e-12);
-        assert!(theta1 < theta0 * 0.8, "θ_ab {theta0} → {theta1}");
+        // At least 80 % of the commanded correction, the fraction K_p,θ of θ_ab.
+        let bound = theta0 * (1.0 - 0.8 * c.config().kp[1]);
+        assert!(theta1 < bound, "θ_ab {theta0} → {theta1}, expected below {bound}");
     }
 
     #[test]

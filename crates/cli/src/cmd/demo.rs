@@ -452,12 +452,11 @@ mod tests {
 
     #[test]
     fn control_lost_frames_must_lie_within_the_step_limit() {
-        for text in ["control_lost_frames = 0\n", "control_lost_frames = 201\n"] {
-            let err = load(text).unwrap_err();
-            assert!(
-                err.to_string().contains("`control_lost_frames` must be from 1 to the in-hand step limit 200"),
-                "{err}"
-            );
+        let limit = InHandConfig::default().max_steps;
+        for text in ["control_lost_frames = 0\n".to_string(), format!("control_lost_frames = {}\n", limit + 1)] {
+            let err = load(&text).unwrap_err();
+            let expected = format!("`control_lost_frames` must be from 1 to the in-hand step limit {limit}");
+            assert!(err.to_string().contains(&expected), "{err}");
         }
         assert_eq!(load("control_lost_frames = 3\n").unwrap().control_lost_frames, 3);
     }
