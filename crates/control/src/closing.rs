@@ -120,6 +120,12 @@ impl TactileClosing {
         contact_m.coords.norm() > 0.0 && contact_m.coords.angle(&Vector3::z()) <= cone
     }
 
+    /// The closing as a cell that reads `both_sensors` (or the right one only) runs it: a pinch
+    /// on both fingertips needs both sensors.
+    pub fn for_sensors(self, both_sensors: bool) -> Self {
+        Self { pinch_on_both_fingertips: self.pinch_on_both_fingertips && both_sensors, ..self }
+    }
+
     /// Whether one fingertip's clusters, given by their contact estimates, sense a pinch: any
     /// of them inside the cone.
     pub fn senses_pinch<'a>(&self, contacts_m: impl IntoIterator<Item = &'a Point3<f64>>) -> bool {

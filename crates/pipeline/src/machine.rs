@@ -121,12 +121,6 @@ impl Start {
     }
 }
 
-#[derive(Clone, Copy)]
-enum Fingertip {
-    Right,
-    Left,
-}
-
 struct Step {
     next: State,
     reason: String,
@@ -381,14 +375,12 @@ impl Pipeline {
     /// [`TactileClosing::pinch_on_both_fingertips`] and `use_both_sensors`. Returns where the
     /// closing stopped.
     fn close_until_sensed(&mut self, closing: &TactileClosing) -> Result<ClosingOutcome, PipelineError> {
-        let both = closing.pinch_on_both_fingertips && self.config.use_both_sensors;
-        let closing = TactileClosing { pinch_on_both_fingertips: both, ..*closing };
+        let closing = closing.for_sensors(self.config.use_both_sensors);
         let outcome = closing.close(
             self,
             |pipeline, separation| pipeline.close_to(separation),
             |pipeline, side| {
-                let tip = if side == Side::Right { Fingertip::Right } else { Fingertip::Left };
-                let (_, perception) = pipeline.sense(tip, State::Grasp)?;
+                let (_, perception) = pipeline.sense(side, State::Grasp)?;
                 Ok(closing.senses_pinch(perception.clusters.iter().map(|c| &c.contact_m)))
             },
         )?;
@@ -399,16 +391,16 @@ impl Pipeline {
     /// Grasp outcome by sensing (paper §IV-B): does perception find a cluster on either
     /// fingertip (the right one only in single-sensor mode)?
     fn sense_any(&mut self) -> Result<bool, PipelineError> {
-        let right = !self.sense(Fingertip::Right, State::Grasp)?.1.clusters.is_empty();
-        let left = self.config.use_both_sensors && !self.sense(Fingertip::Left, State::Grasp)?.1.clusters.is_empty();
+        let right = !self.sense(Side::Right, State::Grasp)?.1.clusters.is_empty();
+        let left = self.config.use_both_sensors && !self.sense(Side::Left, State::Grasp)?.1.clusters.is_empty();
         Ok(right || left)
     }
 
     /// One frame of a fingertip sensor and its perception.
-    fn sense(&mut self, tip: Fingertip, state: State) -> Result<(TactileFrame, Perception), PipelineError> {
+    fn sense(&mut self, tip: Side, state: State) -> Result<(TactileFrame, Perception), PipelineError> {
         let sensor = match tip {
-            Fingertip::Right => &mut self.cell.right_sensor,
-            Fingertip::Left => &mut self.cell.left_sensor,
+            Side::Right => &mut self.cell.right_sensor,
+            Side::Left => &mut self.cell.left_sensor,
         };
         let frame = sensor.capture().map_err(device(state))?;
         let perception = self.perceive(&frame, state)?;
@@ -490,11 +482,11 @@ impl Pipeline {
                 .largest()
                 .map(|c| ContactMeasurement { p_obj_tip_m: c.contact_m, deformation_m: c.deformation_depth_m })
         };
-        let right = measure(&self.sense(Fingertip::Right, State::Control)?.1);
+        let right = measure(&self.sense(Side::Right, State::Control)?.1);
         if right.is_some() || !self.config.use_both_sensors {
             return Ok((Side::Right, right));
         }
-        Ok((Side::Left, measure(&self.sense(Fingertip::Left, State::Control)?.1)))
+        Ok((Side::Left, measure(&self.sense(Side::Left, State::Control)?.1)))
     }
 
     fn classify(&mut self, views: &[TactileView<'_>]) -> Result<Prediction, PipelineError> {
@@ -507,8 +499,8 @@ impl Pipeline {
     /// Classifies from the right fingertip alone (the paper) and from both (late fusion), and
     /// acts on the one the config names.
     fn classification(&mut self, scratch: &mut Scratch) -> Result<Step, PipelineError> {
-        let (right, right_perception) = self.sense(Fingertip::Right, State::Classification)?;
-        let (left, left_perception) = self.sense(Fingertip::Left, State::Classification)?;
+        let (right, right_perception) = self.sense(Side::Right, State::Classification)?;
+        let (left, left_perception) = self.sense(Side::Left, State::Classification)?;
         self.record_ground_truth(scratch);
         self.save_frames(scratch, &[("right", &right), ("left", &left)])?;
         let right_view = TactileView { frame: &right, perception: &right_perception };

@@ -180,8 +180,7 @@ fn bins(world: &SimWorld) -> BinLayout {
 
 /// The tactile closing of the run (None: close to a fixed separation).
 fn closing(args: &Args, config: &DemoConfig) -> Option<TactileClosing> {
-    let both = config.closing.pinch_on_both_fingertips && !args.one_sensor;
-    (!args.position_closing).then_some(TactileClosing { pinch_on_both_fingertips: both, ..config.closing })
+    (!args.position_closing).then_some(config.closing.for_sensors(!args.one_sensor))
 }
 
 /// The closing in the run header, with the parameters a resume must not change.
