@@ -70,7 +70,8 @@ pub struct InHandConfig {
     /// 0.3, 0.3]`, `dt_s = 0.1`, `max_steps = 200`, `max_joint_step_rad = 0.1`), `pinch demo
     /// --attempts 100 --seed 0` sorted 31 right against 20 and lost 14 of 92 objects in control
     /// against 16 of 84; `--attempts 60 --seed 1` sorted 17 against 14 and lost 9 of 51 against
-    /// 13 of 51.
+    /// 13 of 51. Those gains are within the run-to-run spread: with `dt_s = 0.0333` instead of
+    /// exactly 1/30 the same seed-0 run sorted 25 right of its first 75 attempts, the default 15.
     pub dt_s: f64,
     /// C_y: the deformation depth the grasp is held at, metres. Default 5 mm, above the 3 mm at
     /// which perception sees a contact and well inside the gel's 20 mm travel. In the simulated

@@ -13,6 +13,7 @@ pub mod machine;
 pub mod record;
 pub mod report;
 mod state;
+pub mod stats;
 
 pub use classifier::{ClassifierError, ObjectClassifier, Prediction, TactileView};
 pub use machine::{

@@ -6,7 +6,12 @@
 //! from both fingertips (late fusion), so one run scores both. The machine acts on one of them;
 //! the other is scored as if it had been acted on, which is exact for the classification and
 //! sorting decision (what happens after sorting does not feed back into the score).
+//!
+//! Each success rate comes with its 95 % Wilson interval, and the two settings are compared on
+//! the attempts where they disagree (exact McNemar test, [`crate::stats`]): a run's attempts
+//! diverge chaotically, so two runs' bare percentages differ by several points by chance alone.
 
+use crate::stats::{Interval, PairedComparison, Proportion};
 use crate::{AttemptRecord, Outcome, Prediction, State};
 use serde::Serialize;
 use std::collections::BTreeMap;
@@ -40,6 +45,8 @@ pub struct SettingScore {
     pub name: String,
     pub successes: usize,
     pub success_rate: f64,
+    /// The 95 % Wilson interval of `success_rate` over the run's attempts.
+    pub success_interval: Interval,
     /// Classified as two objects or a plane (21, 22) and released.
     pub rejected: usize,
     /// Sorted into the wrong bin, or sorted while holding two objects or none.
@@ -90,11 +97,25 @@ pub struct RunReport {
     pub multiple_objects_held: usize,
     pub right_only: SettingScore,
     pub both: SettingScore,
+    /// Both fingertips (first) against the right one alone (second), attempt by attempt.
+    pub both_against_right: PairedComparison,
     /// Which setting the machine acted on.
     pub acted_on_both: bool,
     pub state_times: Vec<StateTime>,
     pub wall_s: f64,
     pub mean_attempt_wall_s: f64,
+}
+
+/// A setting's prediction for an attempt, and whether acting on it was a success: the single
+/// held object sorted into its own bin.
+fn judge(record: &AttemptRecord, reject: &[u8], pick: fn(&AttemptRecord) -> Option<Prediction>) -> Option<(u8, bool)> {
+    let prediction = pick(record)?;
+    let truth = truth_class(record.ground_truth_labels.as_deref().unwrap_or(&[]));
+    Some((truth, truth == prediction.label && !reject.contains(&prediction.label)))
+}
+
+fn succeeded(record: &AttemptRecord, reject: &[u8], pick: fn(&AttemptRecord) -> Option<Prediction>) -> bool {
+    judge(record, reject, pick).is_some_and(|(_, success)| success)
 }
 
 fn score(
@@ -107,6 +128,7 @@ fn score(
         name: name.into(),
         successes: 0,
         success_rate: 0.0,
+        success_interval: Proportion::new(0, 0).wilson_interval(0.95),
         rejected: 0,
         misclassified: 0,
         correct_classifications: 0,
@@ -114,21 +136,20 @@ fn score(
         confusion: BTreeMap::new(),
     };
     for record in records {
-        let Some(prediction) = pick(record) else { continue };
-        let truth = truth_class(record.ground_truth_labels.as_deref().unwrap_or(&[]));
+        let (Some(prediction), Some((truth, success))) = (pick(record), judge(record, reject, pick)) else { continue };
         s.classified += 1;
         *s.confusion.entry((truth, prediction.label)).or_default() += 1;
-        let correct = truth == prediction.label;
-        s.correct_classifications += usize::from(correct);
+        s.correct_classifications += usize::from(truth == prediction.label);
         if reject.contains(&prediction.label) {
             s.rejected += 1;
-        } else if correct {
+        } else if success {
             s.successes += 1;
         } else {
             s.misclassified += 1;
         }
     }
-    s.success_rate = s.successes as f64 / records.len().max(1) as f64;
+    let rate = Proportion::new(s.successes, records.len());
+    (s.success_rate, s.success_interval) = (rate.rate(), rate.wilson_interval(0.95));
     s
 }
 
@@ -172,6 +193,9 @@ impl RunReport {
                 .count(),
             right_only: score("right fingertip only (paper)", records, reject, |r| r.prediction_right_only),
             both: score("both fingertips (late fusion)", records, reject, |r| r.prediction_both),
+            both_against_right: PairedComparison::of(records.iter().map(|r| {
+                (succeeded(r, reject, |r| r.prediction_both), succeeded(r, reject, |r| r.prediction_right_only))
+            })),
             acted_on_both,
             state_times,
             wall_s,
@@ -211,6 +235,23 @@ pub struct ReportFigures {
 
 fn pct(x: f64) -> String {
     format!("{:.1} %", 100.0 * x)
+}
+
+fn interval(i: &Interval) -> String {
+    format!("{:.0} % interval {:.1}–{:.1} %", 100.0 * i.confidence, 100.0 * i.low, 100.0 * i.high)
+}
+
+/// What the paired comparison of the two settings says, in a sentence.
+pub fn comparison_sentence(c: &PairedComparison) -> String {
+    let verdict = if c.p_value < 0.05 { "unlikely to be chance" } else { "within what chance gives" };
+    let attempts = |n: usize| if n == 1 { "1 attempt".to_string() } else { format!("{n} attempts") };
+    format!(
+        "Both fingertips against the right one alone: {} succeeded with both only, {} with the right one only \
+         (exact McNemar test p = {:.3}: {verdict}).",
+        attempts(c.only_first),
+        attempts(c.only_second),
+        c.p_value
+    )
 }
 
 /// The report as Markdown. `title_line` says what ran (seed, model, pile).
@@ -254,9 +295,10 @@ pub fn markdown(report: &RunReport, title_line: &str, figures: &ReportFigures) -
             writeln!(md, "| misclassified, {} | {} | {:.0} | — |", s.name, s.misclassified, scaled(s.misclassified));
         let _ = writeln!(
             md,
-            "| **success, {}** | **{}** | **{:.0}** | **{}** |",
+            "| **success, {}** | **{}** ({}) | **{:.0}** | **{}** |",
             s.name,
             pct(s.success_rate),
+            interval(&s.success_interval),
             scaled(s.successes),
             pct(paper::SUCCESS_RATE)
         );
@@ -280,6 +322,7 @@ pub fn markdown(report: &RunReport, title_line: &str, figures: &ReportFigures) -
         scaled(report.multiple_objects_held)
     );
     let _ = writeln!(md, "| safe stops | {} | | — |\n", report.safe_stops);
+    let _ = writeln!(md, "{}\n", comparison_sentence(&report.both_against_right));
     let _ = writeln!(md, "The paper's confusion in its demonstration: {}.\n", paper::CONFUSION);
     let _ = writeln!(md, "## Confusion (rows: ground truth; 21 = two or more objects held, 22 = nothing held)\n");
     for (setting, png) in [&report.right_only, &report.both]
@@ -385,7 +428,12 @@ mod tests {
         assert_eq!(labels, vec![5, 6, 7, 21]);
         assert_eq!(counts[2][0], 1, "7 taken for 5");
         let md = markdown(&report, "test", &ReportFigures::default());
-        assert!(md.contains("| **success, right fingertip only (paper)** | **25.0 %**"), "{md}");
+        assert!(
+            md.contains("| **success, right fingertip only (paper)** | **25.0 %** (95 % interval 4.6–69.9 %)"),
+            "{md}"
+        );
+        assert_eq!((report.both_against_right.only_first, report.both_against_right.only_second), (1, 0));
+        assert!(md.contains("1 attempt succeeded with both only, 0 attempts with the right one only"), "{md}");
         assert!(md.contains("7 → 5 ×1"), "{md}");
         let json = serde_json::to_value(&report).expect("the report serialises to JSON");
         let entry = serde_json::json!({"truth": 7, "predicted": 5, "count": 1});

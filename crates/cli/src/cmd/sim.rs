@@ -7,6 +7,7 @@ use anyhow::Context;
 use nalgebra::{Isometry3, Translation3, UnitQuaternion};
 use pinch_control::InHandConfig;
 use pinch_control::TactileClosing;
+use pinch_pipeline::stats::{Interval, Proportion};
 use pinch_sim::dataset::CapturedPressWriter;
 use pinch_sim::world::{
     AttemptConfig, AttemptOutcome, AttemptTools, InHandTally, InHandTrial, InHandTrialConfig, PileSpec, SettleReport,
@@ -327,6 +328,8 @@ struct Report {
     /// Sensed successes: perception found a cluster after the lift (the paper's criterion).
     sensed_successes: usize,
     success_rate: f64,
+    /// The 95 % Wilson interval of `success_rate`.
+    success_interval: Interval,
     /// Attempts after which at least one object was between the fingertips (ground truth).
     truth_successes: usize,
     /// Attempts where sensors and ground truth disagree.
@@ -490,6 +493,7 @@ fn summarise(
         attempts: outcomes.len(),
         sensed_successes: sensed,
         success_rate: sensed as f64 / n,
+        success_interval: Proportion::new(sensed, outcomes.len()).wilson_interval(0.95),
         truth_successes: outcomes.iter().filter(|o| o.truth_held()).count(),
         disagreements: outcomes.iter().filter(|o| o.disagrees()).count(),
         multiple_objects: outcomes.iter().filter(|o| o.truth_labels.len() > 1).count(),
@@ -517,10 +521,12 @@ fn print_report(r: &Report) {
         );
     }
     println!(
-        "grasp success (sensed): {}/{} = {:.1} %   ground truth: {}   sensor/truth disagreements: {}",
+        "grasp success (sensed): {}/{} = {:.1} % (95 % interval {:.1}–{:.1} %)   ground truth: {}   sensor/truth disagreements: {}",
         r.sensed_successes,
         r.attempts,
         100.0 * r.success_rate,
+        100.0 * r.success_interval.low,
+        100.0 * r.success_interval.high,
         r.truth_successes,
         r.disagreements
     );
