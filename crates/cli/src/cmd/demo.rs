@@ -26,8 +26,9 @@ use std::time::Instant;
 
 #[derive(clap::Args)]
 pub struct Args {
-    /// Grasp attempts (225: the paper's experiment; the default takes under three minutes).
-    #[arg(long, default_value_t = 8)]
+    /// Grasp attempts (225: the paper's experiment; the default, 5, takes under three minutes on
+    /// a 2-core machine).
+    #[arg(long, default_value_t = 5)]
     attempts: usize,
     /// Seed of the pile and of every sensor's noise.
     #[arg(long, default_value_t = 0)]
