@@ -106,16 +106,18 @@ pub struct RunReport {
     pub mean_attempt_wall_s: f64,
 }
 
-/// A setting's prediction for an attempt, and whether acting on it was a success: the single
-/// held object sorted into its own bin.
-fn judge(record: &AttemptRecord, reject: &[u8], pick: fn(&AttemptRecord) -> Option<Prediction>) -> Option<(u8, bool)> {
-    let prediction = pick(record)?;
-    let truth = truth_class(record.ground_truth_labels.as_deref().unwrap_or(&[]));
-    Some((truth, truth == prediction.label && !reject.contains(&prediction.label)))
+/// The class an attempt's ground truth stands for ([`truth_class`]; nothing recorded: 22).
+fn truth_of(record: &AttemptRecord) -> u8 {
+    truth_class(record.ground_truth_labels.as_deref().unwrap_or(&[]))
+}
+
+/// Whether acting on `predicted` was a success: the single held object sorted into its own bin.
+fn is_success(truth: u8, predicted: u8, reject: &[u8]) -> bool {
+    truth == predicted && !reject.contains(&predicted)
 }
 
 fn succeeded(record: &AttemptRecord, reject: &[u8], pick: fn(&AttemptRecord) -> Option<Prediction>) -> bool {
-    judge(record, reject, pick).is_some_and(|(_, success)| success)
+    pick(record).is_some_and(|p| is_success(truth_of(record), p.label, reject))
 }
 
 fn score(
@@ -136,13 +138,14 @@ fn score(
         confusion: BTreeMap::new(),
     };
     for record in records {
-        let (Some(prediction), Some((truth, success))) = (pick(record), judge(record, reject, pick)) else { continue };
+        let Some(prediction) = pick(record) else { continue };
+        let truth = truth_of(record);
         s.classified += 1;
         *s.confusion.entry((truth, prediction.label)).or_default() += 1;
         s.correct_classifications += usize::from(truth == prediction.label);
         if reject.contains(&prediction.label) {
             s.rejected += 1;
-        } else if success {
+        } else if is_success(truth, prediction.label, reject) {
             s.successes += 1;
         } else {
             s.misclassified += 1;

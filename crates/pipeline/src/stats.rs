@@ -46,23 +46,20 @@ impl Proportion {
         self.successes as f64 / self.trials.max(1) as f64
     }
 
-    /// The Wilson score interval at `confidence` (in (0, 1)); [0, 1] without trials.
+    /// The Wilson score interval at `confidence`; the whole of [0, 1] without trials or for a
+    /// confidence outside (0, 1), where no narrower interval is meant.
     pub fn wilson_interval(&self, confidence: f64) -> Interval {
         let whole = Interval { low: 0.0, high: 1.0, confidence };
         if self.trials == 0 || !(confidence > 0.0 && confidence < 1.0) {
             return whole;
         }
-        let z = standard_normal().inverse_cdf(0.5 + 0.5 * confidence);
+        let z = Normal::standard().inverse_cdf(0.5 + 0.5 * confidence);
         let (n, p) = (self.trials as f64, self.rate());
         let z2n = z * z / n;
         let centre = (p + 0.5 * z2n) / (1.0 + z2n);
         let half = z * (p * (1.0 - p) / n + 0.25 * z2n / n).sqrt() / (1.0 + z2n);
         Interval { low: (centre - half).max(0.0), high: (centre + half).min(1.0), confidence }
     }
-}
-
-fn standard_normal() -> Normal {
-    Normal::standard()
 }
 
 /// Two settings scored on the same attempts: how many only the first got right, how many only
