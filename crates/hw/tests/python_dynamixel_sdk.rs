@@ -7,30 +7,20 @@ use pinch_hw::emulator::Emulator;
 use std::path::Path;
 use std::process::Command;
 
-const SCRIPT: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../../tests/python/check_dynamixel_sdk.py");
+#[path = "../../../tests/support/python.rs"]
+mod python;
+use python::{python, python_has};
 
-fn python_with_sdk() -> Option<&'static str> {
-    let probe = Command::new("python3").args(["-c", "import dynamixel_sdk"]).output();
-    match probe {
-        Ok(output) if output.status.success() => Some("python3"),
-        _ if std::env::var("PINCH_REQUIRE_PYTHON").as_deref() == Ok("1") => {
-            panic!(
-                "PINCH_REQUIRE_PYTHON=1 but `python3 -c 'import dynamixel_sdk'` fails: pip install -r tests/python/requirements.txt"
-            )
-        }
-        _ => None,
-    }
-}
+const SCRIPT: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../../tests/python/check_dynamixel_sdk.py");
 
 #[test]
 fn the_official_python_sdk_pings_reads_writes_and_sync_reads_8_emulated_motors() {
-    let Some(python) = python_with_sdk() else {
-        eprintln!("skipping: python3 with dynamixel-sdk not found (pip install dynamixel-sdk)");
+    if !python_has(&["dynamixel_sdk"]) {
         return;
-    };
+    }
     assert!(Path::new(SCRIPT).exists(), "{SCRIPT} is missing");
     let emulator = Emulator::spawn(&[1, 2, 3, 4, 5, 6, 7, 8]).unwrap();
-    let output = Command::new(python).arg(SCRIPT).arg(emulator.device_path()).output().unwrap();
+    let output = Command::new(python()).arg(SCRIPT).arg(emulator.device_path()).output().unwrap();
     let stdout = String::from_utf8_lossy(&output.stdout);
     let stderr = String::from_utf8_lossy(&output.stderr);
     assert!(output.status.success(), "the SDK check failed:\n{stderr}\n{stdout}");

@@ -8,24 +8,17 @@ use rand::{Rng, SeedableRng};
 use std::path::PathBuf;
 use std::process::Command;
 
+#[path = "../../../tests/support/python.rs"]
+mod python;
+use python::{python, python_has};
+
 fn workspace_root() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../..")
 }
 
-fn python_has(module: &str) -> bool {
-    let ok = Command::new("python3").args(["-c", &format!("import {module}")]).status().is_ok_and(|s| s.success());
-    if !ok && std::env::var("PINCH_REQUIRE_PYTHON").as_deref() == Ok("1") {
-        panic!(
-            "PINCH_REQUIRE_PYTHON=1 but python3 cannot import {module}; run `pip install -r tests/python/requirements.txt`"
-        );
-    }
-    ok
-}
-
 #[test]
 fn fk_matches_yourdfpy_on_random_configurations() {
-    if !python_has("yourdfpy") {
-        eprintln!("skipped: python3 with yourdfpy not available (pip install -r tests/python/requirements.txt)");
+    if !python_has(&["yourdfpy"]) {
         return;
     }
     let gripper = GripperModel::pinch().unwrap();
@@ -43,7 +36,7 @@ fn fk_matches_yourdfpy_on_random_configurations() {
     std::fs::write(&spec_path, spec.to_string()).unwrap();
 
     let urdf = workspace_root().join("assets/gripper.urdf");
-    let output = Command::new("python3")
+    let output = Command::new(python())
         .arg(workspace_root().join("tests/python/fk_yourdfpy.py"))
         .arg(&urdf)
         .arg(&spec_path)

@@ -240,10 +240,6 @@ fn pct(x: f64) -> String {
     format!("{:.1} %", 100.0 * x)
 }
 
-fn interval(i: &Interval) -> String {
-    format!("{:.0} % interval {:.1}–{:.1} %", 100.0 * i.confidence, 100.0 * i.low, 100.0 * i.high)
-}
-
 /// What the paired comparison of the two settings says, in a sentence.
 pub fn comparison_sentence(c: &PairedComparison) -> String {
     let verdict = if c.p_value < 0.05 { "unlikely to be chance" } else { "within what chance gives" };
@@ -301,7 +297,7 @@ pub fn markdown(report: &RunReport, title_line: &str, figures: &ReportFigures) -
             "| **success, {}** | **{}** ({}) | **{:.0}** | **{}** |",
             s.name,
             pct(s.success_rate),
-            interval(&s.success_interval),
+            s.success_interval,
             scaled(s.successes),
             pct(paper::SUCCESS_RATE)
         );

@@ -36,6 +36,14 @@ pub struct Interval {
     pub confidence: f64,
 }
 
+/// As the reports write it: `95 % interval 21.0–38.5 %`.
+impl std::fmt::Display for Interval {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let pct = |x: f64| 100.0 * x;
+        write!(f, "{:.0} % interval {:.1}–{:.1} %", pct(self.confidence), pct(self.low), pct(self.high))
+    }
+}
+
 impl Proportion {
     pub fn new(successes: usize, trials: usize) -> Self {
         Self { successes, trials }

@@ -8,22 +8,9 @@ use std::io::Write;
 use std::path::Path;
 use std::process::{Command, Stdio};
 
-fn python() -> String {
-    std::env::var("PYTHON").unwrap_or_else(|_| "python3".to_string())
-}
-
-fn scipy_available() -> bool {
-    let ok = Command::new(python()).args(["-c", "import scipy.stats"]).output().is_ok_and(|o| o.status.success());
-    if !ok {
-        let message =
-            format!("{} with scipy is not available (pip install -r tests/python/requirements.txt)", python());
-        if std::env::var("PINCH_REQUIRE_PYTHON").as_deref() == Ok("1") {
-            panic!("PINCH_REQUIRE_PYTHON=1 but {message}");
-        }
-        eprintln!("SKIPPED the scipy cross-check: {message}");
-    }
-    ok
-}
+#[path = "../../../tests/support/python.rs"]
+mod python;
+use python::{python, python_has};
 
 fn scipy(cases: &Value) -> Vec<Value> {
     let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../tests/python/binomial_scipy.py");
@@ -41,7 +28,7 @@ fn scipy(cases: &Value) -> Vec<Value> {
 
 #[test]
 fn wilson_intervals_and_mcnemar_p_values_equal_scipys() {
-    if !scipy_available() {
+    if !python_has(&["scipy.stats"]) {
         return;
     }
     let proportions: Vec<(usize, usize, f64)> = [1usize, 7, 60, 225]

@@ -13,33 +13,12 @@ use rand_chacha::ChaCha8Rng;
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
+#[path = "../../../tests/support/python.rs"]
+mod python;
+use python::{python, python_has};
+
 fn workspace_root() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
-}
-
-fn python() -> String {
-    std::env::var("PYTHON").unwrap_or_else(|_| "python3".to_string())
-}
-
-/// True when Python with numpy and scikit-learn is usable; otherwise explains, and panics if the
-/// environment requires Python.
-fn sklearn_available() -> bool {
-    let ok = Command::new(python())
-        .args(["-c", "import numpy, sklearn"])
-        .output()
-        .map(|o| o.status.success())
-        .unwrap_or(false);
-    if !ok {
-        let message = format!(
-            "{} with numpy and scikit-learn is not available (pip install -r tests/python/requirements.txt)",
-            python()
-        );
-        if std::env::var("PINCH_REQUIRE_PYTHON").as_deref() == Ok("1") {
-            panic!("PINCH_REQUIRE_PYTHON=1 but {message}");
-        }
-        eprintln!("SKIPPED the scikit-learn cross-check: {message}");
-    }
-    ok
 }
 
 fn blobs(seed: u64, n: usize, centres: &[[f32; 3]], spread: f32) -> Vec<Point3<f32>> {
@@ -87,7 +66,7 @@ struct Job {
 
 #[test]
 fn grid_dbscan_equals_scikit_learn() {
-    if !sklearn_available() {
+    if !python_has(&["numpy", "sklearn"]) {
         return;
     }
     let mut jobs = Vec::new();

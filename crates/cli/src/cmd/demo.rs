@@ -404,13 +404,12 @@ fn print_summary(report: &RunReport, path: &Path) {
     );
     for s in [&report.right_only, &report.both] {
         println!(
-            "{}: success {:.1} % ({} of {}; 95 % interval {:.1}–{:.1} %), two objects or plane {}, misclassified {}",
+            "{}: success {:.1} % ({} of {}; {}), two objects or plane {}, misclassified {}",
             s.name,
             100.0 * s.success_rate,
             s.successes,
             report.attempts,
-            100.0 * s.success_interval.low,
-            100.0 * s.success_interval.high,
+            s.success_interval,
             s.rejected,
             s.misclassified
         );

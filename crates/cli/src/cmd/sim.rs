@@ -465,6 +465,7 @@ fn summarise(
 ) -> Report {
     let n = outcomes.len().max(1) as f64;
     let sensed = outcomes.iter().filter(|o| o.sensed_held).count();
+    let grasps = Proportion::new(sensed, outcomes.len());
     let mut grasped: BTreeMap<u8, usize> = BTreeMap::new();
     for o in outcomes.iter().filter(|o| o.sensed_held) {
         for l in &o.truth_labels {
@@ -492,8 +493,8 @@ fn summarise(
         settle_wall_s,
         attempts: outcomes.len(),
         sensed_successes: sensed,
-        success_rate: sensed as f64 / n,
-        success_interval: Proportion::new(sensed, outcomes.len()).wilson_interval(0.95),
+        success_rate: grasps.rate(),
+        success_interval: grasps.wilson_interval(0.95),
         truth_successes: outcomes.iter().filter(|o| o.truth_held()).count(),
         disagreements: outcomes.iter().filter(|o| o.disagrees()).count(),
         multiple_objects: outcomes.iter().filter(|o| o.truth_labels.len() > 1).count(),
@@ -521,12 +522,11 @@ fn print_report(r: &Report) {
         );
     }
     println!(
-        "grasp success (sensed): {}/{} = {:.1} % (95 % interval {:.1}–{:.1} %)   ground truth: {}   sensor/truth disagreements: {}",
+        "grasp success (sensed): {}/{} = {:.1} % ({})   ground truth: {}   sensor/truth disagreements: {}",
         r.sensed_successes,
         r.attempts,
         100.0 * r.success_rate,
-        100.0 * r.success_interval.low,
-        100.0 * r.success_interval.high,
+        r.success_interval,
         r.truth_successes,
         r.disagreements
     );
