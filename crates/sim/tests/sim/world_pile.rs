@@ -54,20 +54,35 @@ fn depth_camera_sees_the_pile_through_the_transparent_bowl() {
     assert!(in_bowl_high > 200, "the pile shows only {in_bowl_high} points");
 }
 
+/// One grasp attempt on the pile of `seed`: what it planned, sensed and held, and where every
+/// object of the pile lies afterwards.
+fn attempt_outcome(seed: u64) -> impl PartialEq + std::fmt::Debug {
+    let mut w = world(seed);
+    let config = AttemptConfig { run_inhand: false, ..AttemptConfig::default() };
+    let tools = AttemptTools::new(&w, &config).unwrap();
+    let o = run_attempt(&mut w, &tools, &config, 0, None).unwrap();
+    // The default attempt closes by touch, as the pipeline does, between 40 and 26 mm.
+    let closing = o.closing.expect("the default attempt closes by touch");
+    assert!((0.026..=0.040).contains(&closing.closed_to_m), "{closing:?}");
+    let summary = (o.sensed_held, o.clusters_right, o.clusters_left, o.truth_labels, o.physics_steps);
+    let poses: Vec<_> = w.remaining().map(|(i, _)| w.object_pose(i)).collect();
+    (o.plan.map(|p| p.p_mean_w), closing, summary, poses)
+}
+
 #[test]
 fn same_seed_same_attempt() {
-    let outcome = |seed| {
-        let mut w = world(seed);
-        let config = AttemptConfig { run_inhand: false, ..AttemptConfig::default() };
-        let tools = AttemptTools::new(&w, &config).unwrap();
-        let o = run_attempt(&mut w, &tools, &config, 0, None).unwrap();
-        // The default attempt closes by touch, as the pipeline does, between 40 and 26 mm.
-        let closing = o.closing.expect("the default attempt closes by touch");
-        assert!((0.026..=0.040).contains(&closing.closed_to_m), "{closing:?}");
-        let summary = (o.sensed_held, o.clusters_right, o.clusters_left, o.truth_labels, o.physics_steps);
-        (o.plan.map(|p| p.p_mean_w), closing, summary)
+    assert_eq!(attempt_outcome(5), attempt_outcome(5));
+}
+
+/// rapier runs with its `parallel` feature on rayon's pool; its results do not depend on how
+/// many threads that pool has, so a seed gives the same attempt on any machine.
+#[test]
+fn same_seed_same_attempt_on_one_thread_and_on_three() {
+    let on_threads = |threads| {
+        let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
+        pool.install(|| attempt_outcome(6))
     };
-    assert_eq!(outcome(5), outcome(5));
+    assert_eq!(on_threads(1), on_threads(3));
 }
 
 #[test]
