@@ -25,7 +25,7 @@ struct Cli {
 enum Command {
     /// Classify the objects in one tactile frame with a trained model (paper §III-E).
     Classify(cmd::classify::Args),
-    /// Timings of pinch's hot paths on simulated data (`pinch bench perception`).
+    /// Timings of pinch's hot paths on simulated data (`pinch bench perception`, `world`, `classifier`).
     Bench(cmd::bench::Args),
     /// The in-hand orientation controller (paper §III-D) on the rolling-contact model.
     Control(cmd::control::Args),

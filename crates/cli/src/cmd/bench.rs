@@ -6,6 +6,11 @@
 //! `--export DIR` it writes those frames' clouds as `.npy` and its own timings as JSON, for
 //! `benches/perception_sklearn.py`, which times the paper's Python pipeline on the same data.
 //!
+//! `pinch bench world` times the physics world (paper §III-C's cell in rapier3d) on a rayon pool of
+//! `--threads` threads, the pool rapier's parallel step runs on: complete grasp attempts on the
+//! settled pile (look, approach, close by touch, the 2 s hold, lift, sense), then one rapier step
+//! of the pile with every object dynamic.
+//!
 //! `pinch bench classifier` times the classifier network (paper §III-E.3, ResNet18 with a
 //! 5-channel stem) on burn's flex CPU backend, on a rayon pool of `--threads` threads: inference
 //! at batch 1 and 8 and one Adam training step at batch 8. `benches/classifier_torch.py` runs it
@@ -54,6 +59,22 @@ enum BenchCommand {
         #[arg(long)]
         json: bool,
     },
+    /// Time the physics world: grasp attempts on the settled pile, and one rapier step of it.
+    World {
+        /// Threads of the rayon pool rapier's step runs on (default: one per core).
+        #[arg(long)]
+        threads: Option<usize>,
+        /// Timed grasp attempts (grasp only, no in-hand control).
+        #[arg(long, default_value_t = 3)]
+        attempts: usize,
+        /// Timed rapier steps of the pile with every object dynamic, after the attempts.
+        #[arg(long, default_value_t = 200)]
+        steps: usize,
+        #[command(flatten)]
+        pile: super::sim::PileArgs,
+        #[arg(long)]
+        json: bool,
+    },
     /// Time the classifier network: inference at batch 1 and 8, one Adam step at batch 8.
     Classifier {
         /// Threads of the rayon pool the flex backend runs on.
@@ -77,6 +98,10 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     match args.command {
         BenchCommand::Perception { frames, iterations, seed, config, export, json } => {
             perception(frames, iterations, seed, config, export, json)
+        }
+        BenchCommand::World { threads, attempts, steps, pile, json } => {
+            let run = WorldRun { threads, attempts, steps, seed: pile.seed };
+            world(&run, pile.pile()?, json)
         }
         BenchCommand::Classifier { threads, input_px, iterations, train_steps, json } => {
             let run = ClassifierRun { threads, input_px, iterations, train_steps };
@@ -162,6 +187,101 @@ fn perception(
         line(&format!("  DBSCAN alone on the sampled cloud ({mean_sampled_points:.0} points)"), &report.dbscan_alone);
     }
     Ok(())
+}
+
+#[derive(Clone, Copy, Serialize)]
+struct WorldRun {
+    threads: Option<usize>,
+    attempts: usize,
+    steps: usize,
+    seed: u64,
+}
+
+#[derive(Serialize)]
+struct WorldReport {
+    run: WorldRun,
+    pile: String,
+    /// Threads of the pool the timings ran on, as rayon reports it from inside.
+    pool_threads: usize,
+    settle_wall_s: f64,
+    attempts: Vec<AttemptTiming>,
+    median_attempt_wall_s: f64,
+    /// Objects in the bowl when the rapier step was timed, every one of them dynamic.
+    step_objects: usize,
+    rapier_step_all_dynamic: Timing,
+}
+
+#[derive(Serialize)]
+struct AttemptTiming {
+    wall_s: f64,
+    simulated_s: f64,
+    rapier_steps: u64,
+    /// Wall time per rapier step of the attempt (everything else in it included), microseconds.
+    wall_per_rapier_step_us: f64,
+}
+
+fn world(run: &WorldRun, pile: pinch_sim::world::PileSpec, json: bool) -> anyhow::Result<()> {
+    use pinch_sim::world::{AttemptConfig, AttemptTools, SimWorld, WorldConfig, run_attempt};
+    anyhow::ensure!(run.threads != Some(0), "--threads must be at least 1");
+    anyhow::ensure!(run.attempts > 0 && run.steps > 0, "--attempts and --steps must be at least 1");
+    let mut pool = rayon::ThreadPoolBuilder::new();
+    if let Some(threads) = run.threads {
+        pool = pool.num_threads(threads);
+    }
+    let pool = pool.build().context("building the thread pool")?;
+    let report = pool.install(|| -> anyhow::Result<WorldReport> {
+        let config = WorldConfig { seed: run.seed, pile: pile.clone(), ..WorldConfig::default() };
+        let started = Instant::now();
+        let mut world = SimWorld::new(config, Calibration::densetact_default()).context("building the world")?;
+        let settle_wall_s = started.elapsed().as_secs_f64();
+        let attempt = AttemptConfig { run_inhand: false, ..AttemptConfig::default() };
+        let tools = AttemptTools::new(&world, &attempt)?;
+        let mut attempts = Vec::with_capacity(run.attempts);
+        for i in 0..run.attempts {
+            anyhow::ensure!(world.remaining().next().is_some(), "--objects: the bowl is empty after {i} attempts");
+            let o = run_attempt(&mut world, &tools, &attempt, i, None)?;
+            let wall_per_rapier_step_us = o.wall_time_s * 1e6 / o.physics_steps.max(1) as f64;
+            let (wall_s, simulated_s, rapier_steps) = (o.wall_time_s, o.sim_time_s, o.physics_steps);
+            attempts.push(AttemptTiming { wall_s, simulated_s, rapier_steps, wall_per_rapier_step_us });
+        }
+        world.set_all_dynamic();
+        let rapier_step_all_dynamic = timed(run.steps, |_| world.step_physics_only());
+        let mut walls: Vec<f64> = attempts.iter().map(|a| a.wall_s).collect();
+        walls.sort_by(f64::total_cmp);
+        Ok(WorldReport {
+            run: *run,
+            pile: pile.to_string(),
+            pool_threads: rayon::current_num_threads(),
+            settle_wall_s,
+            median_attempt_wall_s: walls[walls.len() / 2],
+            attempts,
+            step_objects: world.remaining().count(),
+            rapier_step_all_dynamic,
+        })
+    })?;
+    if json {
+        println!("{}", serde_json::to_string_pretty(&report)?);
+    } else {
+        print_world_report(&report);
+    }
+    Ok(())
+}
+
+fn print_world_report(r: &WorldReport) {
+    println!("physics world on {} thread(s), pile {} (seed {}):", r.pool_threads, r.pile, r.run.seed);
+    println!("  settle: {:.1} s wall", r.settle_wall_s);
+    for (i, a) in r.attempts.iter().enumerate() {
+        println!(
+            "  grasp attempt {i}: {:.2} s wall, {:.2} s simulated, {} rapier steps ({:.0} µs of wall time each)",
+            a.wall_s, a.simulated_s, a.rapier_steps, a.wall_per_rapier_step_us
+        );
+    }
+    println!("  grasp attempt: median {:.2} s wall", r.median_attempt_wall_s);
+    let t = &r.rapier_step_all_dynamic;
+    println!(
+        "  rapier step, all {} objects dynamic: median {:.0} µs, p95 {:.0} µs, mean {:.0} µs",
+        r.step_objects, t.median_us, t.p95_us, t.mean_us
+    );
 }
 
 #[derive(Clone, Copy, Serialize)]

@@ -71,16 +71,33 @@ struct InhandArgs {
     world: Option<PathBuf>,
 }
 
+/// The pile of a simulated world and its seed (`pinch sim grasp`, `pinch bench world`).
+#[derive(clap::Args)]
+pub struct PileArgs {
+    /// Seed of the pile and of every sensor's noise.
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// The pile, LABEL:COUNT,… (default: the paper's 3:50,6:50,8:50,1:100,5:100,7:100).
+    #[arg(long)]
+    pub objects: Option<String>,
+}
+
+impl PileArgs {
+    /// The pile `--objects` names, or the paper's.
+    pub fn pile(&self) -> anyhow::Result<PileSpec> {
+        match &self.objects {
+            Some(spec) => spec.parse().context("--objects"),
+            None => Ok(PileSpec::paper()),
+        }
+    }
+}
+
 #[derive(clap::Args)]
 struct GraspArgs {
     #[arg(long, default_value_t = 10)]
     attempts: usize,
-    /// Seed of the pile and of every sensor's noise.
-    #[arg(long, default_value_t = 0)]
-    seed: u64,
-    /// The pile, LABEL:COUNT,… (default: the paper's 3:50,6:50,8:50,1:100,5:100,7:100).
-    #[arg(long)]
-    objects: Option<String>,
+    #[command(flatten)]
+    pile: PileArgs,
     /// Print one JSON object on stdout instead of text.
     #[arg(long)]
     json: bool,
@@ -370,12 +387,9 @@ fn camera_mount(
 
 fn grasp(args: GraspArgs) -> anyhow::Result<()> {
     anyhow::ensure!(args.attempts > 0, "--attempts must be at least 1");
-    let pile: PileSpec = match &args.objects {
-        Some(spec) => spec.parse().context("--objects")?,
-        None => PileSpec::paper(),
-    };
+    let pile = args.pile.pile()?;
     let calibration = super::calibration_or_default(args.calibration.as_deref(), "--calibration")?;
-    let mut config = world_config(args.world.as_deref(), args.seed, pile.clone(), "is set by --objects")?;
+    let mut config = world_config(args.world.as_deref(), args.pile.seed, pile.clone(), "is set by --objects")?;
     config.camera.mount = camera_mount(args.camera_xyz_m.as_ref(), args.camera_rpy_deg.as_ref(), &config.camera.mount)?;
     let started = Instant::now();
     let mut world = SimWorld::new(config, calibration)

@@ -1,4 +1,4 @@
-//! `pinch sim grasp` and `pinch sim inhand`: bad input is refused with a clear message; a short run reports.
+//! `pinch sim grasp`, `pinch sim inhand` and `pinch bench world`: bad input is refused with a clear message; a short run reports.
 
 use crate::common::*;
 
@@ -176,4 +176,28 @@ fn grasp_takes_the_world_from_a_file() {
     assert!(piled.contains(world_arg) && piled.contains("`pile` is set by --objects"), "{piled}");
     let bad = stderr(&grasp("[gel]\ndamping_s_m = -1.0\n"));
     assert!(bad.contains(world_arg) && bad.contains("damping_s_m"), "{bad}");
+}
+
+#[test]
+fn bench_world_times_attempts_and_steps_on_the_asked_threads() {
+    let args = ["bench", "world", "--objects", "3:6,1:6", "--attempts", "2", "--steps", "5", "--threads", "2"];
+    let out = pinch(&[&args[..], &["--seed", "1", "--json"]].concat());
+    assert!(out.status.success(), "{}", stderr(&out));
+    let report: serde_json::Value = serde_json::from_slice(&out.stdout).expect("JSON on stdout");
+    assert_eq!(report["pool_threads"], 2, "{report}");
+    let attempts = report["attempts"].as_array().expect("attempts");
+    assert_eq!(attempts.len(), 2, "{report}");
+    for a in attempts {
+        // Every attempt steps rapier through at least the paper's 2 s hold after closing.
+        assert!(a["rapier_steps"].as_u64().unwrap() >= 2000 && a["simulated_s"].as_f64().unwrap() >= 2.0, "{a}");
+        assert!(a["wall_s"].as_f64().unwrap() > 0.0, "{a}");
+    }
+    let objects = report["step_objects"].as_u64().unwrap();
+    assert!((1..=12).contains(&objects), "{report}");
+    let step = &report["rapier_step_all_dynamic"];
+    let median = step["median_us"].as_f64().unwrap();
+    assert!(median > 0.0 && step["p95_us"].as_f64().unwrap() >= median, "{report}");
+
+    assert_fails_naming(&["bench", "world", "--threads", "0"], &["--threads"]);
+    assert_fails_naming(&["bench", "world", "--objects", "3:2,42:1"], &["--objects", "42"]);
 }
