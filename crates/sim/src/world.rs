@@ -24,7 +24,7 @@
 //!   `parallel` feature, which spreads a step's contact pairs and solver islands over rayon's
 //!   thread pool; its results do not depend on the pool's size (tested: one thread against
 //!   three), so a seed gives the same attempts on any machine. On the 2-core machine of
-//!   2026-12-21 that took the default demo's attempts from about 25 s to about 20 s.
+//!   2026-12-21 that took the default demo's attempts from about 24 s to about 20 s.
 //! - **Active region**: while rapier steps, the objects whose bounding sphere comes within
 //!   `active_margin_m` of either gel hemisphere, and objects faster than 5 cm/s, are dynamic;
 //!   the rest of the pile is fixed in place. Objects are activated as soon as they enter that
