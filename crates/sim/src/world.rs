@@ -21,10 +21,11 @@
 //!   settled pile is at rest, so this is what it does; it also keeps rapier's residual creep of a
 //!   many-body stack of millimetre objects (measured ≈ 0.3 mm/s at 1 ms steps: the pile never
 //!   quite falls asleep) from accumulating while the gripper is away. rapier is built with its
-//!   `parallel` feature, which spreads a step's contact pairs and solver islands over rayon's
-//!   thread pool; its results do not depend on the pool's size (tested: one thread against
-//!   three), so a seed gives the same attempts on any machine. On the 2-core machine of
-//!   2026-12-21 that took the default demo's attempts from about 24 s to about 20 s.
+//!   `parallel` feature, which spreads a step's contact updates and the solver's constraint
+//!   colours over rayon's current thread pool; its results do not depend on the pool's size
+//!   (tested: one thread against three), so a seed gives the same attempts on any machine. On
+//!   the 2-core machine of 2026-12-21 the default demo's attempts took about 20 s against about
+//!   24 s single-threaded, in one pair of runs on a machine whose speed swung by up to two times.
 //! - **Active region**: while rapier steps, the objects whose bounding sphere comes within
 //!   `active_margin_m` of either gel hemisphere, and objects faster than 5 cm/s, are dynamic;
 //!   the rest of the pile is fixed in place. Objects are activated as soon as they enter that

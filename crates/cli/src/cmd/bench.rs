@@ -124,8 +124,15 @@ impl Timing {
         samples_us.sort_by(f64::total_cmp);
         let at = |q: f64| samples_us[((q * (samples_us.len() - 1) as f64).round() as usize).min(samples_us.len() - 1)];
         let mean_us = samples_us.iter().sum::<f64>() / samples_us.len() as f64;
-        Self { median_us: at(0.5), p95_us: at(0.95), mean_us, frames_per_s: 1e6 / at(0.5) }
+        let median_us = median_of_sorted(&samples_us);
+        Self { median_us, p95_us: at(0.95), mean_us, frames_per_s: 1e6 / median_us }
     }
+}
+
+/// The median of sorted values: the middle one, or the mean of the two middle ones.
+fn median_of_sorted(sorted: &[f64]) -> f64 {
+    let n = sorted.len();
+    if n % 2 == 1 { sorted[n / 2] } else { 0.5 * (sorted[n / 2 - 1] + sorted[n / 2]) }
 }
 
 #[derive(Serialize)]
@@ -203,12 +210,13 @@ struct WorldReport {
     pile: String,
     /// Threads of the pool the timings ran on, as rayon reports it from inside.
     pool_threads: usize,
-    settle_wall_s: f64,
+    /// Building the world: its checks, the drop of the pile and the settle.
+    build_wall_s: f64,
     attempts: Vec<AttemptTiming>,
     median_attempt_wall_s: f64,
     /// Objects in the bowl when the rapier step was timed, every one of them dynamic.
     step_objects: usize,
-    rapier_step_all_dynamic: Timing,
+    rapier_step_all_dynamic: StepTiming,
 }
 
 #[derive(Serialize)]
@@ -220,45 +228,42 @@ struct AttemptTiming {
     wall_per_rapier_step_us: f64,
 }
 
+impl From<&pinch_sim::world::AttemptOutcome> for AttemptTiming {
+    fn from(o: &pinch_sim::world::AttemptOutcome) -> Self {
+        Self {
+            wall_s: o.wall_time_s,
+            simulated_s: o.sim_time_s,
+            rapier_steps: o.physics_steps,
+            wall_per_rapier_step_us: o.wall_time_s * 1e6 / o.physics_steps.max(1) as f64,
+        }
+    }
+}
+
+/// [`Timing`] of a physics step: steps, not frames, per second.
+#[derive(Serialize)]
+struct StepTiming {
+    median_us: f64,
+    p95_us: f64,
+    mean_us: f64,
+    steps_per_s: f64,
+}
+
+impl From<Timing> for StepTiming {
+    fn from(t: Timing) -> Self {
+        Self { median_us: t.median_us, p95_us: t.p95_us, mean_us: t.mean_us, steps_per_s: t.frames_per_s }
+    }
+}
+
 fn world(run: &WorldRun, pile: pinch_sim::world::PileSpec, json: bool) -> anyhow::Result<()> {
-    use pinch_sim::world::{AttemptConfig, AttemptTools, SimWorld, WorldConfig, run_attempt};
     anyhow::ensure!(run.threads != Some(0), "--threads must be at least 1");
-    anyhow::ensure!(run.attempts > 0 && run.steps > 0, "--attempts and --steps must be at least 1");
+    anyhow::ensure!(run.attempts > 0, "--attempts must be at least 1");
+    anyhow::ensure!(run.steps > 0, "--steps must be at least 1");
     let mut pool = rayon::ThreadPoolBuilder::new();
     if let Some(threads) = run.threads {
         pool = pool.num_threads(threads);
     }
     let pool = pool.build().context("building the thread pool")?;
-    let report = pool.install(|| -> anyhow::Result<WorldReport> {
-        let config = WorldConfig { seed: run.seed, pile: pile.clone(), ..WorldConfig::default() };
-        let started = Instant::now();
-        let mut world = SimWorld::new(config, Calibration::densetact_default()).context("building the world")?;
-        let settle_wall_s = started.elapsed().as_secs_f64();
-        let attempt = AttemptConfig { run_inhand: false, ..AttemptConfig::default() };
-        let tools = AttemptTools::new(&world, &attempt)?;
-        let mut attempts = Vec::with_capacity(run.attempts);
-        for i in 0..run.attempts {
-            anyhow::ensure!(world.remaining().next().is_some(), "--objects: the bowl is empty after {i} attempts");
-            let o = run_attempt(&mut world, &tools, &attempt, i, None)?;
-            let wall_per_rapier_step_us = o.wall_time_s * 1e6 / o.physics_steps.max(1) as f64;
-            let (wall_s, simulated_s, rapier_steps) = (o.wall_time_s, o.sim_time_s, o.physics_steps);
-            attempts.push(AttemptTiming { wall_s, simulated_s, rapier_steps, wall_per_rapier_step_us });
-        }
-        world.set_all_dynamic();
-        let rapier_step_all_dynamic = timed(run.steps, |_| world.step_physics_only());
-        let mut walls: Vec<f64> = attempts.iter().map(|a| a.wall_s).collect();
-        walls.sort_by(f64::total_cmp);
-        Ok(WorldReport {
-            run: *run,
-            pile: pile.to_string(),
-            pool_threads: rayon::current_num_threads(),
-            settle_wall_s,
-            median_attempt_wall_s: walls[walls.len() / 2],
-            attempts,
-            step_objects: world.remaining().count(),
-            rapier_step_all_dynamic,
-        })
-    })?;
+    let report = pool.install(|| time_world(run, pile))?;
     if json {
         println!("{}", serde_json::to_string_pretty(&report)?);
     } else {
@@ -267,9 +272,40 @@ fn world(run: &WorldRun, pile: pinch_sim::world::PileSpec, json: bool) -> anyhow
     Ok(())
 }
 
+/// The timings of [`world`], on the current rayon pool.
+fn time_world(run: &WorldRun, pile: pinch_sim::world::PileSpec) -> anyhow::Result<WorldReport> {
+    use pinch_sim::world::{AttemptConfig, AttemptTools, SimWorld, WorldConfig, run_attempt};
+    let config = WorldConfig { seed: run.seed, pile: pile.clone(), ..WorldConfig::default() };
+    let started = Instant::now();
+    let mut world = SimWorld::new(config, Calibration::densetact_default()).context("building the world")?;
+    let build_wall_s = started.elapsed().as_secs_f64();
+    let attempt = AttemptConfig { run_inhand: false, ..AttemptConfig::default() };
+    let tools = AttemptTools::new(&world, &attempt).context("the attempts' perception and controller")?;
+    let mut attempts = Vec::with_capacity(run.attempts);
+    for i in 0..run.attempts {
+        anyhow::ensure!(world.remaining().next().is_some(), "--objects: the bowl is empty after {i} attempts");
+        let outcome = run_attempt(&mut world, &tools, &attempt, i, None).with_context(|| format!("attempt {i}"))?;
+        attempts.push(AttemptTiming::from(&outcome));
+    }
+    world.set_all_dynamic();
+    let rapier_step_all_dynamic = timed(run.steps, |_| world.step_physics_only()).into();
+    let mut walls: Vec<f64> = attempts.iter().map(|a| a.wall_s).collect();
+    walls.sort_by(f64::total_cmp);
+    Ok(WorldReport {
+        run: *run,
+        pile: pile.to_string(),
+        pool_threads: rayon::current_num_threads(),
+        build_wall_s,
+        median_attempt_wall_s: median_of_sorted(&walls),
+        attempts,
+        step_objects: world.remaining().count(),
+        rapier_step_all_dynamic,
+    })
+}
+
 fn print_world_report(r: &WorldReport) {
     println!("physics world on {} thread(s), pile {} (seed {}):", r.pool_threads, r.pile, r.run.seed);
-    println!("  settle: {:.1} s wall", r.settle_wall_s);
+    println!("  building the world (drop and settle): {:.1} s wall", r.build_wall_s);
     for (i, a) in r.attempts.iter().enumerate() {
         println!(
             "  grasp attempt {i}: {:.2} s wall, {:.2} s simulated, {} rapier steps ({:.0} µs of wall time each)",

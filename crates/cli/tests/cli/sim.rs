@@ -187,6 +187,9 @@ fn bench_world_times_attempts_and_steps_on_the_asked_threads() {
     assert_eq!(report["pool_threads"], 2, "{report}");
     let attempts = report["attempts"].as_array().expect("attempts");
     assert_eq!(attempts.len(), 2, "{report}");
+    let walls: Vec<f64> = attempts.iter().map(|a| a["wall_s"].as_f64().unwrap()).collect();
+    let median = report["median_attempt_wall_s"].as_f64().unwrap();
+    assert!((median - 0.5 * (walls[0] + walls[1])).abs() < 1e-9, "the median of two is their mean: {report}");
     for a in attempts {
         // Every attempt steps rapier through at least the paper's 2 s hold after closing.
         assert!(a["rapier_steps"].as_u64().unwrap() >= 2000 && a["simulated_s"].as_f64().unwrap() >= 2.0, "{a}");
@@ -199,5 +202,6 @@ fn bench_world_times_attempts_and_steps_on_the_asked_threads() {
     assert!(median > 0.0 && step["p95_us"].as_f64().unwrap() >= median, "{report}");
 
     assert_fails_naming(&["bench", "world", "--threads", "0"], &["--threads"]);
+    assert_fails_naming(&["bench", "world", "--attempts", "0"], &["--attempts"]);
     assert_fails_naming(&["bench", "world", "--objects", "3:2,42:1"], &["--objects", "42"]);
 }

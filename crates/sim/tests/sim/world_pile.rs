@@ -74,13 +74,27 @@ fn same_seed_same_attempt() {
     assert_eq!(attempt_outcome(5), attempt_outcome(5));
 }
 
-/// rapier runs with its `parallel` feature on rayon's pool; its results do not depend on how
-/// many threads that pool has, so a seed gives the same attempt on any machine.
+/// rapier runs with its `parallel` feature on rayon's current pool, and its results do not depend
+/// on that pool's size, so a seed gives the same world on any machine. The pile is large enough
+/// (hundreds of contact manifolds while it drops, settles and is stepped with every object
+/// dynamic) for rapier to split its contact updates and its solver over the three threads.
 #[test]
-fn same_seed_same_attempt_on_one_thread_and_on_three() {
+fn the_same_pile_on_one_thread_and_on_three() {
     let on_threads = |threads| {
         let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
-        pool.install(|| attempt_outcome(6))
+        pool.install(|| {
+            let pile = "3:25,6:25,8:25,1:50,5:50,7:50".parse().unwrap();
+            let mut w = SimWorld::new(
+                WorldConfig { seed: 7, pile, ..WorldConfig::default() },
+                Calibration::densetact_default(),
+            )
+            .unwrap();
+            w.set_all_dynamic();
+            for _ in 0..50 {
+                w.step_physics_only();
+            }
+            w.remaining().map(|(i, _)| w.object_pose(i)).collect::<Vec<_>>()
+        })
     };
     assert_eq!(on_threads(1), on_threads(3));
 }
