@@ -1,5 +1,5 @@
-//! Physics world benchmarks: one rapier step of the default pile (450 objects, every one
-//! dynamic, the gripper's fingertips pressed into it), and one complete grasp attempt.
+//! Physics world benchmarks: one rapier step of the freshly settled default pile (450 objects,
+//! every one dynamic, the gripper above the bowl), and one complete grasp attempt.
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use pinch_sim::world::{AttemptConfig, AttemptTools, SimWorld, WorldConfig, run_attempt};
