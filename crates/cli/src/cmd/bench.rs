@@ -16,6 +16,7 @@
 //! at batch 1 and 8 and one Adam training step at batch 8. `benches/classifier_torch.py` runs it
 //! and times the same network in PyTorch in the same run, for the comparison.
 
+use super::median_of_sorted;
 use anyhow::Context;
 use nalgebra::{Isometry3, Rotation3, Translation3, UnitQuaternion, Vector3};
 use pinch_sim::tactile::{PlacedObject, RenderOptions, press_to_depth, render};
@@ -61,7 +62,8 @@ enum BenchCommand {
     },
     /// Time the physics world: grasp attempts on the settled pile, and one rapier step of it.
     World {
-        /// Threads of the rayon pool rapier's step runs on (default: one per core).
+        /// Threads of the rayon pool rapier's step runs on (default: `RAYON_NUM_THREADS`, else one
+        /// per logical CPU).
         #[arg(long)]
         threads: Option<usize>,
         /// Timed grasp attempts (grasp only, no in-hand control).
@@ -124,15 +126,9 @@ impl Timing {
         samples_us.sort_by(f64::total_cmp);
         let at = |q: f64| samples_us[((q * (samples_us.len() - 1) as f64).round() as usize).min(samples_us.len() - 1)];
         let mean_us = samples_us.iter().sum::<f64>() / samples_us.len() as f64;
-        let median_us = median_of_sorted(&samples_us);
+        let median_us = median_of_sorted(&samples_us).unwrap_or(f64::NAN);
         Self { median_us, p95_us: at(0.95), mean_us, frames_per_s: 1e6 / median_us }
     }
-}
-
-/// The median of sorted values: the middle one, or the mean of the two middle ones.
-fn median_of_sorted(sorted: &[f64]) -> f64 {
-    let n = sorted.len();
-    if n % 2 == 1 { sorted[n / 2] } else { 0.5 * (sorted[n / 2 - 1] + sorted[n / 2]) }
 }
 
 #[derive(Serialize)]
@@ -296,7 +292,7 @@ fn time_world(run: &WorldRun, pile: pinch_sim::world::PileSpec) -> anyhow::Resul
         pile: pile.to_string(),
         pool_threads: rayon::current_num_threads(),
         build_wall_s,
-        median_attempt_wall_s: median_of_sorted(&walls),
+        median_attempt_wall_s: median_of_sorted(&walls).unwrap_or(f64::NAN),
         attempts,
         step_objects: world.remaining().count(),
         rapier_step_all_dynamic,

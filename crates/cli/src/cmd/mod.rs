@@ -38,7 +38,6 @@ impl CropScoring {
     }
 }
 
-/// The calibration at `path` (named by `flag` in the error), or the shipped DenseTact one.
 /// A TOML file's top-level table; `origin` (the flag and the path) heads every error.
 pub fn toml_table(path: &std::path::Path, origin: &str) -> anyhow::Result<toml::Table> {
     use anyhow::Context;
@@ -46,6 +45,7 @@ pub fn toml_table(path: &std::path::Path, origin: &str) -> anyhow::Result<toml::
     toml::from_str(&text).with_context(|| origin.to_string())
 }
 
+/// The calibration at `path` (named by `flag` in the error), or the shipped DenseTact one.
 pub fn calibration_or_default(
     path: Option<&std::path::Path>,
     flag: &str,
@@ -66,5 +66,30 @@ pub fn say(bar: &indicatif::ProgressBar, line: String) {
         eprintln!("{line}");
     } else {
         bar.println(line);
+    }
+}
+
+/// The median of values sorted in ascending order: the middle one, or the mean of the two middle
+/// ones; None for no values.
+pub fn median_of_sorted(sorted: &[f64]) -> Option<f64> {
+    let n = sorted.len();
+    match n {
+        0 => None,
+        _ if n % 2 == 1 => Some(sorted[n / 2]),
+        _ => Some(0.5 * (sorted[n / 2 - 1] + sorted[n / 2])),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::median_of_sorted;
+
+    #[test]
+    fn the_median_of_an_even_count_is_the_mean_of_the_middle_two() {
+        assert_eq!(median_of_sorted(&[]), None);
+        assert_eq!(median_of_sorted(&[4.0]), Some(4.0));
+        assert_eq!(median_of_sorted(&[1.0, 3.0]), Some(2.0));
+        assert_eq!(median_of_sorted(&[1.0, 2.0, 9.0]), Some(2.0));
+        assert_eq!(median_of_sorted(&[1.0, 2.0, 4.0, 9.0]), Some(3.0));
     }
 }
