@@ -11,7 +11,7 @@
 //! the attempts where they disagree (exact McNemar test, [`crate::stats`]): a run's attempts
 //! diverge chaotically, so two runs' bare percentages differ by several points by chance alone.
 
-use crate::stats::{Interval, PairedComparison, Proportion};
+use crate::stats::{Interval, PairedComparison, Proportion, REPORTED_CONFIDENCE};
 use crate::{AttemptRecord, Outcome, Prediction, State};
 use serde::Serialize;
 use std::collections::BTreeMap;
@@ -45,7 +45,7 @@ pub struct SettingScore {
     pub name: String,
     pub successes: usize,
     pub success_rate: f64,
-    /// The 95 % Wilson interval of `success_rate` over the run's attempts.
+    /// The Wilson interval of `success_rate` over the run's attempts, at [`REPORTED_CONFIDENCE`].
     pub success_interval: Interval,
     /// Classified as two objects or a plane (21, 22) and released.
     pub rejected: usize,
@@ -130,7 +130,7 @@ fn score(
         name: name.into(),
         successes: 0,
         success_rate: 0.0,
-        success_interval: Proportion::new(0, 0).wilson_interval(0.95),
+        success_interval: Proportion::new(0, 0).wilson_interval(REPORTED_CONFIDENCE),
         rejected: 0,
         misclassified: 0,
         correct_classifications: 0,
@@ -152,7 +152,7 @@ fn score(
         }
     }
     let rate = Proportion::new(s.successes, records.len());
-    (s.success_rate, s.success_interval) = (rate.rate(), rate.wilson_interval(0.95));
+    (s.success_rate, s.success_interval) = (rate.rate(), rate.wilson_interval(REPORTED_CONFIDENCE));
     s
 }
 

@@ -20,6 +20,10 @@
 use serde::Serialize;
 use statrs::distribution::{Binomial, ContinuousCDF, DiscreteCDF, Normal};
 
+/// The confidence of the intervals pinch's reports give (the demo report and summary, `pinch sim
+/// grasp`).
+pub const REPORTED_CONFIDENCE: f64 = 0.95;
+
 /// `successes` out of `trials`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
 pub struct Proportion {

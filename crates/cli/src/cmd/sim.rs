@@ -7,7 +7,7 @@ use anyhow::Context;
 use nalgebra::{Isometry3, Translation3, UnitQuaternion};
 use pinch_control::InHandConfig;
 use pinch_control::TactileClosing;
-use pinch_pipeline::stats::{Interval, Proportion};
+use pinch_pipeline::stats::{Interval, Proportion, REPORTED_CONFIDENCE};
 use pinch_sim::dataset::CapturedPressWriter;
 use pinch_sim::world::{
     AttemptConfig, AttemptOutcome, AttemptTools, InHandTally, InHandTrial, InHandTrialConfig, PileSpec, SettleReport,
@@ -345,7 +345,7 @@ struct Report {
     /// Sensed successes: perception found a cluster after the lift (the paper's criterion).
     sensed_successes: usize,
     success_rate: f64,
-    /// The 95 % Wilson interval of `success_rate`.
+    /// The Wilson interval of `success_rate`, at `REPORTED_CONFIDENCE` (95 %).
     success_interval: Interval,
     /// Attempts after which at least one object was between the fingertips (ground truth).
     truth_successes: usize,
@@ -508,7 +508,7 @@ fn summarise(
         attempts: outcomes.len(),
         sensed_successes: sensed,
         success_rate: grasps.rate(),
-        success_interval: grasps.wilson_interval(0.95),
+        success_interval: grasps.wilson_interval(REPORTED_CONFIDENCE),
         truth_successes: outcomes.iter().filter(|o| o.truth_held()).count(),
         disagreements: outcomes.iter().filter(|o| o.disagrees()).count(),
         multiple_objects: outcomes.iter().filter(|o| o.truth_labels.len() > 1).count(),
