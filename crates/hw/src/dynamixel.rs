@@ -110,6 +110,10 @@ pub enum DxlError {
     #[error("invalid request, nothing sent: {0}")]
     InvalidRequest(String),
     #[error(
+        "{port}: baud rate {baud} is too slow: expected at least {MIN_BAUD} baud, the slowest rate a Dynamixel motor takes"
+    )]
+    BadBaud { port: String, baud: u32 },
+    #[error(
         "refusing to factory-reset motor {id}: it would reset its ID and baud rate and lose the gripper's calibration; use ROBOTIS's Dynamixel Wizard if you really mean it"
     )]
     FactoryResetRefused { id: u8 },
@@ -131,6 +135,9 @@ pub struct PingInfo {
     pub firmware: u8,
     pub alert: bool,
 }
+
+/// The slowest baud rate of the Dynamixel X series (its Baud Rate item's value 0).
+pub const MIN_BAUD: u32 = 9_600;
 
 /// The bus master.
 pub struct DxlBus {
@@ -155,6 +162,10 @@ impl DxlBus {
     pub fn open(path: impl AsRef<Path>, baud: u32, timeout: Duration) -> Result<Self, DxlError> {
         let path = path.as_ref();
         let port_name = path.display().to_string();
+        if baud < MIN_BAUD {
+            // Below it the packet transfer times, which the reply timeouts add, run to hours.
+            return Err(DxlError::BadBaud { port: port_name, baud });
+        }
         let open_error = |error| DxlError::Open { port: port_name.clone(), error };
         if !path.exists() {
             return Err(open_error(io::Error::new(
@@ -558,6 +569,15 @@ mod tests {
     fn an_unknown_port_names_the_path() {
         let err = DxlBus::open("/dev/does-not-exist-pinch", 57600, Duration::from_millis(10)).unwrap_err();
         assert!(err.to_string().contains("/dev/does-not-exist-pinch"), "{err}");
+    }
+
+    #[test]
+    fn a_baud_rate_below_the_slowest_dynamixel_rate_is_refused_before_the_port_is_opened() {
+        for baud in [0, 1, MIN_BAUD - 1] {
+            let err = DxlBus::open("/dev/null", baud, Duration::from_millis(10)).unwrap_err();
+            assert!(matches!(err, DxlError::BadBaud { .. }), "{baud}: {err}");
+            assert!(err.to_string().contains("at least 9600"), "{err}");
+        }
     }
 
     #[test]

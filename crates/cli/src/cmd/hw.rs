@@ -140,7 +140,10 @@ fn emulate(args: EmulateArgs) -> anyhow::Result<()> {
     if args.drop_prob > 0.0 || args.corrupt_prob > 0.0 {
         faults.random(Some(RandomFaults { drop_probability: args.drop_prob, corrupt_probability: args.corrupt_prob }));
     }
-    faults.delay_replies(Duration::from_secs_f64(args.delay_ms / 1000.0));
+    let delay = Duration::try_from_secs_f64(args.delay_ms / 1000.0)
+        .map_err(|_| anyhow::anyhow!("--delay-ms {:e} is too long to wait", args.delay_ms))?;
+    let limit = serve_limit(args.duration_s)?;
+    faults.delay_replies(delay);
     let port = match &args.pty_link {
         Some(link) => {
             make_link(emulator.device_path(), link)?;
@@ -156,20 +159,26 @@ fn emulate(args: EmulateArgs) -> anyhow::Result<()> {
         emulator.device_path().display(),
         port.display()
     );
-    let result = serve(&emulator, args.duration_s);
+    let result = serve(&emulator, limit);
     if let Some(link) = &args.pty_link {
         let _ = std::fs::remove_file(link);
     }
     result
 }
 
-fn serve(emulator: &Emulator, duration_s: Option<f64>) -> anyhow::Result<()> {
-    let start = Instant::now();
-    let limit = match duration_s {
-        Some(s) if s.is_finite() && s > 0.0 => Some(Duration::from_secs_f64(s)),
+/// How long `--duration-s` lets the emulator serve; `None` is until killed.
+fn serve_limit(duration_s: Option<f64>) -> anyhow::Result<Option<Duration>> {
+    match duration_s {
+        Some(s) if s.is_finite() && s > 0.0 => Duration::try_from_secs_f64(s)
+            .map(Some)
+            .map_err(|_| anyhow::anyhow!("--duration-s {s:e} is too long to wait")),
         Some(s) => bail!("--duration-s {s} must be a positive number of seconds"),
-        None => None,
-    };
+        None => Ok(None),
+    }
+}
+
+fn serve(emulator: &Emulator, limit: Option<Duration>) -> anyhow::Result<()> {
+    let start = Instant::now();
     while limit.is_none_or(|limit| start.elapsed() < limit) {
         ensure!(emulator.is_running(), "the emulator thread stopped");
         std::thread::sleep(Duration::from_millis(50));
@@ -283,7 +292,9 @@ fn move_and_report(
     // Refuse an out-of-limits target before torque is touched.
     gripper.check_targets(targets)?;
     gripper.enable_torque()?;
-    let state = gripper.move_to(targets, tolerance_rad, Duration::from_secs_f64(wait_s))?;
+    let wait =
+        Duration::try_from_secs_f64(wait_s).map_err(|_| anyhow::anyhow!("--wait-s {wait_s:e} is too long to wait"))?;
+    let state = gripper.move_to(targets, tolerance_rad, wait)?;
     if json {
         println!("{}", serde_json::json!({ "joints": JOINT_NAMES, "positions_rad": state.positions_rad }));
     } else {
