@@ -168,6 +168,10 @@ impl BowlConfig {
     }
 }
 
+/// The most objects a pile may hold: ten times the paper's 450, far more than a 150 mm bowl
+/// takes (the rest would be dropped onto the table), and a bound on the world's memory.
+pub const MAX_PILE_OBJECTS: usize = 4500;
+
 /// How many objects of which labels make the pile, e.g. `3:50,6:50,8:50,1:100,5:100,7:100`.
 #[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
 pub struct PileSpec(pub Vec<(u8, usize)>);
@@ -179,7 +183,21 @@ impl PileSpec {
     }
 
     pub fn total(&self) -> usize {
-        self.0.iter().map(|(_, n)| n).sum()
+        self.0.iter().fold(0usize, |total, (_, n)| total.saturating_add(*n))
+    }
+
+    /// Whether the pile can be built: known labels and at most [`MAX_PILE_OBJECTS`] objects. An
+    /// empty pile is a valid world (the in-hand trials' empty cell), though not a valid `--objects`.
+    pub fn check(&self) -> Result<(), String> {
+        if let Some((label, _)) = self.0.iter().find(|(label, _)| objects::object(*label).is_err()) {
+            return Err(format!("label {label} is not in the catalogue (1–20)"));
+        }
+        match self.total() {
+            n if n > MAX_PILE_OBJECTS => {
+                Err(format!("the pile would hold {n} objects; at most {MAX_PILE_OBJECTS} fit in the bowl"))
+            }
+            _ => Ok(()),
+        }
     }
 
     /// Each label's share of the pile, in spec order.
@@ -221,14 +239,16 @@ impl FromStr for PileSpec {
                 return Err(bad(format!("count {count} of label {label} is negative")));
             }
             match entries.iter_mut().find(|(l, _)| *l == label) {
-                Some(entry) => entry.1 += count as usize,
+                Some(entry) => entry.1 = entry.1.saturating_add(count as usize),
                 None => entries.push((label, count as usize)),
             }
         }
-        if entries.iter().all(|(_, n)| *n == 0) {
+        let pile = Self(entries);
+        if pile.total() == 0 {
             return Err(bad("the pile would be empty; give at least one LABEL:COUNT with COUNT > 0".into()));
         }
-        Ok(Self(entries))
+        pile.check().map_err(bad)?;
+        Ok(pile)
     }
 }
 
@@ -304,6 +324,7 @@ impl WorldConfig {
     pub fn validate(&self) -> Result<(), WorldError> {
         let err = WorldError::Config;
         self.bowl.validate().map_err(err)?;
+        self.pile.check().map_err(|e| WorldError::Config(format!("pile: {e}")))?;
         self.gel.validate().map_err(|e| WorldError::Config(format!("gel: {e}")))?;
         self.flange_limits.validate().map_err(WorldError::Config)?;
         self.camera.validate().map_err(WorldError::Config)?;
@@ -1142,6 +1163,11 @@ mod tests {
         assert!(negative.contains("negative"), "{negative}");
         assert!("3".parse::<PileSpec>().unwrap_err().to_string().contains("LABEL:COUNT"));
         assert!("3:0".parse::<PileSpec>().is_err());
+        let huge = "3:99999999999".parse::<PileSpec>().unwrap_err().to_string();
+        assert!(huge.contains("at most 4500"), "{huge}");
+        assert!("3:4000,6:501".parse::<PileSpec>().is_err());
+        let config = WorldConfig { pile: PileSpec(vec![(3, usize::MAX), (6, 2)]), ..Default::default() };
+        assert!(config.validate().unwrap_err().to_string().contains("pile"));
     }
 
     #[test]

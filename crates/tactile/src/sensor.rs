@@ -230,16 +230,24 @@ pub struct DepthEncodingSection {
 }
 
 const MM: f64 = 1e-3;
+/// The largest image side a calibration may give. A tactile camera's frame is far smaller (the
+/// DenseTact's is 640 px); the cap keeps a mistyped size from allocating a per-pixel direction
+/// map of gigabytes before any frame is read.
+pub const MAX_IMAGE_SIDE_PX: u32 = 4096;
 
 impl TryFrom<CalibrationFile> for Calibration {
     type Error = FieldProblem;
 
     fn try_from(file: CalibrationFile) -> Result<Self, FieldProblem> {
         let image = &file.image;
-        if image.width_px == 0 || image.height_px == 0 {
+        let sides = [image.width_px, image.height_px];
+        if sides.iter().any(|&side| side == 0 || side > MAX_IMAGE_SIDE_PX) {
             return Err(problem(
                 "image.width_px",
-                format!("image is {}×{} px, expected both sides > 0", image.width_px, image.height_px),
+                format!(
+                    "image is {}×{} px, expected both sides in 1..={MAX_IMAGE_SIDE_PX} px",
+                    image.width_px, image.height_px
+                ),
             ));
         }
         let [cx, cy] = image.center_px;
@@ -707,7 +715,9 @@ mod tests {
 
     #[test]
     fn contradictory_fields_are_named() {
-        let cases: [(Edit, &str); 5] = [
+        let cases: [(Edit, &str); 7] = [
+            (|f| f.image.width_px = 0, "image.width_px"),
+            (|f| f.image.height_px = 4_000_000_000, "image.width_px"),
             (|f| f.depth_encoding.min_mm = 16.0, "depth_encoding.min_mm"),
             (|f| f.depth_encoding.max_mm = 10.0, "depth_encoding.max_mm"),
             (|f| f.image.center_px = [700.0, 10.0], "image.center_px"),

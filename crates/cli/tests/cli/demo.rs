@@ -137,7 +137,7 @@ fn a_short_run_records_legal_attempts_that_match_the_simulator_and_resumes() {
         dir.path().join("mix2").to_str().unwrap(),
         &format!("{}:0", inhand.display()),
     ]);
-    assert!(!bad.status.success() && stderr(&bad).contains("at least 1"), "{}", stderr(&bad));
+    assert!(!bad.status.success() && stderr(&bad).contains("copies must be in 1..=1000"), "{}", stderr(&bad));
 }
 
 #[test]

@@ -10,6 +10,10 @@
 use super::{DatasetError, DatasetLayout, FORMAT, Manifest, PressEntry};
 use std::path::{Path, PathBuf};
 
+/// The most times one source may be repeated: weighting in-hand frames took 2–8 copies, and
+/// each copy is a folder per press.
+pub const MAX_COPIES: usize = 1000;
+
 /// One source of a merge.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct MergeSource {
@@ -29,8 +33,8 @@ impl MergeSource {
             }
             _ => (text, 1),
         };
-        if copies == 0 {
-            return Err(format!("`{text}`: copies must be at least 1"));
+        if !(1..=MAX_COPIES).contains(&copies) {
+            return Err(format!("`{text}`: copies must be in 1..={MAX_COPIES}, got {copies}"));
         }
         Ok(Self { dir: PathBuf::from(dir), copies })
     }
@@ -304,6 +308,8 @@ mod tests {
         assert_eq!(MergeSource::parse("data/a").unwrap(), MergeSource { dir: "data/a".into(), copies: 1 });
         assert_eq!(MergeSource::parse("data/a:3").unwrap(), MergeSource { dir: "data/a".into(), copies: 3 });
         assert_eq!(MergeSource::parse("C:x").unwrap().copies, 1);
-        assert!(MergeSource::parse("data/a:0").unwrap_err().contains("at least 1"));
+        assert!(MergeSource::parse("data/a:0").unwrap_err().contains("1..=1000"));
+        assert!(MergeSource::parse("data/a:1001").unwrap_err().contains("got 1001"));
+        assert!(MergeSource::parse("data/a:99999999999999999999").is_err());
     }
 }
