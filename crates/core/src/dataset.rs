@@ -115,6 +115,13 @@ impl DatasetLayout {
         if manifest.format != FORMAT {
             return Err(DatasetError::invalid(&path, format!("format `{}`, expected `{FORMAT}`", manifest.format)));
         }
+        let mut ids = std::collections::HashSet::new();
+        for entry in &manifest.presses {
+            check_press_id(&entry.id).map_err(|detail| DatasetError::invalid(&path, detail))?;
+            if !ids.insert(entry.id.as_str()) {
+                return Err(DatasetError::invalid(&path, format!("press id `{}` is listed twice", entry.id)));
+            }
+        }
         Ok(manifest)
     }
 
@@ -192,6 +199,18 @@ fn write_json<T: Serialize>(path: &Path, value: &T) -> Result<(), DatasetError> 
     crate::fs::write_atomic(path, text.as_bytes()).map_err(|source| DatasetError::Io { path: path.to_owned(), source })
 }
 
+/// Whether `id` can name a press folder: one path component of ASCII letters, digits, `_`, `-`
+/// and `.`, not starting with `.`, so that no id reaches outside `presses/`.
+pub fn check_press_id(id: &str) -> Result<(), String> {
+    let allowed = |c: char| c.is_ascii_alphanumeric() || matches!(c, '_' | '-' | '.');
+    if id.is_empty() || id.starts_with('.') || !id.chars().all(allowed) {
+        return Err(format!(
+            "press id `{id}`: expected ASCII letters, digits, `_`, `-` and `.`, not starting with `.`"
+        ));
+    }
+    Ok(())
+}
+
 /// Counts presses and frames per class label.
 pub fn counts_per_label(manifest: &Manifest) -> std::collections::BTreeMap<u8, (usize, usize)> {
     let mut counts = std::collections::BTreeMap::new();
@@ -253,5 +272,31 @@ mod tests {
         .unwrap();
         let err = DatasetLayout::new(dir.path()).read_manifest().unwrap_err();
         assert!(err.to_string().contains("expected `pinch-dataset/1`"), "{err}");
+    }
+
+    #[test]
+    fn press_ids_that_leave_the_presses_folder_or_repeat_are_refused() {
+        for good in ["p0", "l03_0007", "s7_0001_c2", "a.b-c"] {
+            assert!(check_press_id(good).is_ok(), "{good}");
+        }
+        for bad in ["", "..", "../../evil0000", "a/b", ".hidden", "a b", "é"] {
+            assert!(check_press_id(bad).unwrap_err().contains("press id"), "{bad}");
+        }
+        let dir = tempfile::tempdir().unwrap();
+        let layout = DatasetLayout::new(dir.path());
+        let entry = |id: &str| PressEntry { id: id.into(), label: 3, frames: 1 };
+        let manifest = |presses| Manifest {
+            format: FORMAT.into(),
+            calibration: "calibration.toml".into(),
+            sensors: vec!["right".into()],
+            presses,
+            provenance: vec![],
+        };
+        layout.write_manifest(&manifest(vec![entry("p0"), entry("../p1")])).unwrap();
+        let err = layout.read_manifest().unwrap_err().to_string();
+        assert!(err.contains("manifest.json") && err.contains("../p1"), "{err}");
+        layout.write_manifest(&manifest(vec![entry("p0"), entry("p0")])).unwrap();
+        let err = layout.read_manifest().unwrap_err().to_string();
+        assert!(err.contains("`p0` is listed twice"), "{err}");
     }
 }

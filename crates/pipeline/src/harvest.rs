@@ -13,7 +13,7 @@
 use crate::record::{AttemptRecord, RecordError, read_records};
 use pinch_core::RadialDepth;
 use pinch_core::dataset::{
-    DatasetError, DatasetLayout, FORMAT, Manifest, PLANE_LABEL, PressEntry, PressMeta, TWO_SCREWS_LABEL,
+    DatasetError, DatasetLayout, FORMAT, Manifest, PLANE_LABEL, PressEntry, PressMeta, TWO_SCREWS_LABEL, check_press_id,
 };
 use pinch_tactile::sensor::{Calibration, SensorError, deepest_deformation_m, read_depth_png_um};
 use std::collections::BTreeMap;
@@ -67,6 +67,10 @@ pub fn harvest_run(
     attempts: Option<Range<usize>>,
     prefix: &str,
 ) -> Result<HarvestSummary, HarvestError> {
+    if !prefix.is_empty() {
+        check_press_id(prefix)
+            .map_err(|detail| HarvestError::Invalid { path: out.to_owned(), detail: format!("prefix: {detail}") })?;
+    }
     let (header, records_read, _) = read_records(records)?;
     if out.exists() {
         return Err(HarvestError::Invalid {
@@ -301,7 +305,10 @@ mod tests {
         assert!(empty.contains("records.jsonl") && empty.contains("--save-frames"), "{empty}");
         let unlabelled = harvest_run(&records, &none, &calib, Some(3..4), "x").unwrap_err().to_string();
         assert!(unlabelled.contains("no ground truth"), "{unlabelled}");
+        let escaping = harvest_run(&records, &none, &calib, None, "../../evil").unwrap_err().to_string();
+        assert!(escaping.contains("prefix") && escaping.contains("../../evil"), "{escaping}");
         assert!(!none.exists(), "a refused harvest writes nothing");
+        assert!(!dir.path().join("evil0000").exists() && !dir.path().parent().unwrap().join("evil0000").exists());
     }
 
     #[test]

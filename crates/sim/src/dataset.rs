@@ -295,6 +295,9 @@ pub fn generate(
     if let Some(bad) = spec.labels.iter().find(|l| !(1..=22).contains(*l)) {
         return Err(DatasetGenError::Spec(format!("label {bad} is not a class (1–22)")));
     }
+    if let Some((i, twice)) = spec.labels.iter().enumerate().find(|(i, l)| spec.labels[..*i].contains(l)) {
+        return Err(DatasetGenError::Spec(format!("label {twice} is listed twice (again at position {})", i + 1)));
+    }
     let layout = DatasetLayout::new(out);
     std::fs::create_dir_all(out).map_err(|source| DatasetGenError::Io { path: out.display().to_string(), source })?;
     if layout.manifest().exists() {
