@@ -18,10 +18,12 @@
 
 use crate::config::TrainConfig;
 use crate::model::{ClassifierNet, NUM_CLASSES, NetConfig};
+use crate::preprocess::MAX_OUTPUT_PX;
 use crate::{CHANNELS, ChannelStats, CropConfig};
 use burn::prelude::*;
 use burn::store::{FloatCastAdapter, HalfPrecisionAdapter, ModuleSnapshot, SafetensorsStore};
 use burn::tensor::DType;
+use pinch_core::dataset::PLANE_LABEL;
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 use thiserror::Error;
@@ -108,14 +110,40 @@ impl ModelMeta {
                 ),
             ));
         }
-        if self.input_shape[1..] != [self.crop.output_px, self.crop.output_px] || self.crop.output_px < 32 {
+        if self.input_shape[1..] != [self.crop.output_px, self.crop.output_px]
+            || !(32..=MAX_OUTPUT_PX).contains(&self.crop.output_px)
+        {
             return Err(invalid(
                 path,
                 format!(
-                    "input shape {:?} does not match the crop's {} px (at least 32)",
+                    "input shape {:?} does not match the crop's {} px (32..={MAX_OUTPUT_PX})",
                     self.input_shape, self.crop.output_px
                 ),
             ));
+        }
+        if !(self.crop.crop_px.is_finite() && self.crop.crop_px > 0.0) {
+            return Err(invalid(
+                path,
+                format!("crop.crop_px {} must be a positive number of pixels", self.crop.crop_px),
+            ));
+        }
+        let stats = self.stats.mean.iter().zip(&self.stats.std);
+        if let Some((c, (mean, std))) =
+            stats.enumerate().find(|(_, (m, s))| !(m.is_finite() && s.is_finite() && **s > 0.0))
+        {
+            return Err(invalid(
+                path,
+                format!("stats of channel {c}: mean {mean}, std {std}; expected finite values and std > 0"),
+            ));
+        }
+        let mut seen = [false; 256];
+        for &label in &self.class_labels {
+            if !(1..=PLANE_LABEL).contains(&label) || std::mem::replace(&mut seen[label as usize], true) {
+                return Err(invalid(
+                    path,
+                    format!("class_labels {:?}: expected distinct labels in 1..={PLANE_LABEL}", self.class_labels),
+                ));
+            }
         }
         if self.net.num_classes != self.class_labels.len() || self.net.num_classes == 0 {
             return Err(invalid(
@@ -246,6 +274,9 @@ pub fn load_model(files: &ModelFiles, device: &Device) -> Result<(ClassifierNet,
             ),
         )
     })?;
+    if let Some(module) = first_non_finite_parameter(&net) {
+        return Err(invalid(&files.weights, format!("parameters of `{module}` hold NaN or infinite values")));
+    }
     if net.config() != meta.net {
         return Err(invalid(
             &files.weights,
@@ -255,9 +286,40 @@ pub fn load_model(files: &ModelFiles, device: &Device) -> Result<(ClassifierNet,
     Ok((net, meta))
 }
 
+/// The module path of the first float parameter with a NaN or infinite value: such a model
+/// would classify everything with confidence NaN.
+fn first_non_finite_parameter(net: &ClassifierNet) -> Option<String> {
+    #[derive(Default)]
+    struct Finder {
+        path: Vec<String>,
+        found: Option<String>,
+    }
+    impl burn::module::ModuleVisitor for Finder {
+        fn enter_module(&mut self, name: &str, _container_type: &str) {
+            self.path.push(name.to_owned());
+        }
+        fn exit_module(&mut self, _name: &str, _container_type: &str) {
+            self.path.pop();
+        }
+        fn visit_float<const D: usize>(&mut self, param: &burn::module::Param<Tensor<D>>) {
+            if self.found.is_none() && !param.val().is_finite().all().into_scalar::<bool>() {
+                self.found = Some(self.path.join("."));
+            }
+        }
+    }
+    let mut finder = Finder::default();
+    net.visit(&mut finder);
+    finder.found
+}
+
 /// Copies the model at `from` to `to` with its weights stored at `precision`, together with its
-/// split (so that evaluating the copy uses the same held-out presses).
+/// split (so that evaluating the copy uses the same held-out presses). `to` must not hold a
+/// model yet.
 pub fn export_model(from: &ModelFiles, to: &ModelFiles, precision: StoredPrecision) -> Result<ModelMeta, ModelError> {
+    // A copy never replaces a model: not its source, and not one already at `to`.
+    if let Some(existing) = [to.weights.clone(), to.meta(), to.split()].into_iter().find(|path| path.exists()) {
+        return Err(invalid(&existing, "already exists; export to a new name"));
+    }
     let (net, meta) = load_model(from, &Device::flex())?;
     save_model_as(to, &net, &meta, precision)?;
     if from.split().exists() {
@@ -310,4 +372,39 @@ pub fn load_checkpoint(
         .from_bytes(burn::tensor::Bytes::from_bytes_vec(read(&files.optimizer())?))
         .map_err(|e| invalid(&files.optimizer(), format!("not an optimiser state: {e}")))?;
     Ok((net, optimizer))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Turns every float parameter whose module path contains `target` into NaN.
+    struct Poison {
+        target: &'static str,
+        path: Vec<String>,
+    }
+
+    impl burn::module::ModuleMapper for Poison {
+        fn enter_module(&mut self, name: &str, _container_type: &str) {
+            self.path.push(name.to_owned());
+        }
+        fn exit_module(&mut self, _name: &str, _container_type: &str) {
+            self.path.pop();
+        }
+        fn map_float<const D: usize>(
+            &mut self,
+            param: burn::module::Param<Tensor<D>>,
+        ) -> burn::module::Param<Tensor<D>> {
+            if self.path.iter().any(|p| p == self.target) { param.map(|t| t.mul_scalar(f32::NAN)) } else { param }
+        }
+    }
+
+    #[test]
+    fn a_parameter_with_nan_is_found_by_its_module() {
+        let net = ClassifierNet::new(&NetConfig::default(), &Device::flex());
+        assert_eq!(first_non_finite_parameter(&net), None);
+        let poisoned = net.map(&mut Poison { target: "fc2", path: Vec::new() });
+        let found = first_non_finite_parameter(&poisoned).expect("fc2 holds NaN");
+        assert!(found.contains("fc2"), "{found}");
+    }
 }

@@ -21,6 +21,7 @@
 //! - random 180° turns (`augment_half_turn`): the PCA angle the crop is turned by is defined
 //!   only up to π, so both orientations occur at inference.
 
+use crate::preprocess::MAX_OUTPUT_PX;
 use serde::{Deserialize, Serialize};
 use std::path::Path;
 use thiserror::Error;
@@ -149,8 +150,8 @@ impl TrainConfig {
         if !(self.crop_px.is_finite() && self.crop_px > 0.0) {
             return invalid("crop_px", "must be a positive number of pixels");
         }
-        if self.output_px < 32 {
-            return invalid("output_px", "must be at least 32 (ResNet18 downsamples 32×)");
+        if !(32..=MAX_OUTPUT_PX).contains(&self.output_px) {
+            return invalid("output_px", "must be in 32..=1024 (ResNet18 downsamples 32×; the paper's is 300)");
         }
         if self.epochs == 0 || self.batch_size == 0 || self.frames_per_press == Some(0) {
             return invalid("epochs, batch_size and frames_per_press", "must be at least 1");

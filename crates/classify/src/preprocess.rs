@@ -17,6 +17,10 @@ use thiserror::Error;
 /// Channels of one network input.
 pub const CHANNELS: usize = 5;
 
+/// The largest network input side, pixels: over three times the paper's 300, and a bound on
+/// the memory of one crop batch.
+pub const MAX_OUTPUT_PX: usize = 1024;
+
 /// The crop's geometry.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct CropConfig {

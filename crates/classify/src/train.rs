@@ -145,7 +145,19 @@ fn initial_model(path: &Path, config: &TrainConfig, device: &Device) -> Result<(
     Ok((net, meta))
 }
 
-/// Trains a model on `data_dir` into `files` (or continues the one there with `resume`).
+/// A fresh run must not replace a model (or a run in progress) without being asked to.
+fn refuse_to_overwrite(files: &ModelFiles) -> Result<(), TrainError> {
+    match [files.weights.clone(), files.meta()].into_iter().find(|path| path.exists()) {
+        Some(existing) => Err(TrainError::Resume(format!(
+            "{}: already exists; resume that run (`pinch train --resume`) or write the new model elsewhere",
+            existing.display()
+        ))),
+        None => Ok(()),
+    }
+}
+
+/// Trains a model on `data_dir` into `files` (or continues the one there with `resume`). A
+/// fresh run refuses to write over an existing model.
 pub fn train(
     data_dir: &Path,
     files: &ModelFiles,
@@ -154,6 +166,9 @@ pub fn train(
     mut observer: impl FnMut(TrainEvent),
 ) -> Result<TrainReport, TrainError> {
     config.validate(&config.name)?;
+    if !resume {
+        refuse_to_overwrite(files)?;
+    }
     let dataset = Dataset::open(data_dir)?;
     let previous = if resume {
         let meta = read_meta(files)?;

@@ -174,7 +174,8 @@ fn fine_tuning_starts_from_the_given_model() {
     assert_eq!(read_meta(&files).unwrap().stats, read_meta(&t.files).unwrap().stats);
     // A model of another input size cannot be the start.
     let other = TrainConfig { output_px: 64, ..config };
-    let err = train(dataset(), &files, &other, false, |_| {}).unwrap_err().to_string();
+    let elsewhere = ModelFiles::new(dir.path().join("other.safetensors"));
+    let err = train(dataset(), &elsewhere, &other, false, |_| {}).unwrap_err().to_string();
     assert!(err.contains("tiny.json") && err.contains("init_model"), "{err}");
 }
 
@@ -185,6 +186,11 @@ fn resume_continues_from_the_checkpoint() {
     let one = TrainConfig { epochs: 1, ..tiny_config() };
     let first = train(dataset(), &files, &one, false, |_| {}).unwrap();
     assert_eq!(first.progress.epochs_done, 1);
+    // A fresh run over it is refused, and the model is left as it was.
+    let weights = std::fs::read(&files.weights).unwrap();
+    let err = train(dataset(), &files, &one, false, |_| {}).unwrap_err().to_string();
+    assert!(err.contains("r.safetensors") && err.contains("already exists"), "{err}");
+    assert_eq!(std::fs::read(&files.weights).unwrap(), weights);
     let two = TrainConfig { epochs: 2, ..tiny_config() };
     let second = train(dataset(), &files, &two, true, |_| {}).unwrap();
     assert_eq!(second.resumed_from_epoch, Some(1));
@@ -367,6 +373,10 @@ fn an_f16_export_is_half_the_size_and_predicts_as_the_f32_model() {
     let full_bytes = std::fs::metadata(&t.files.weights).unwrap().len();
     assert!(meta.weights_bytes < full_bytes * 6 / 10, "{} vs {full_bytes} bytes", meta.weights_bytes);
     assert!(half.split().exists(), "the split travels with the copy");
+    let again = pinch_classify::export_model(&t.files, &half, pinch_classify::StoredPrecision::F16).unwrap_err();
+    assert!(again.to_string().contains("half.safetensors") && again.to_string().contains("already exists"), "{again}");
+    let onto_itself = pinch_classify::export_model(&half, &half, pinch_classify::StoredPrecision::F32).unwrap_err();
+    assert!(onto_itself.to_string().contains("already exists"), "{onto_itself}");
     let layout = DatasetLayout::new(dataset());
     let id = t.report.split.heldout.iter().next().unwrap();
     let rgb = read_rgb_png(&layout.rgb(id, "right", 1)).unwrap();

@@ -19,6 +19,7 @@
 use super::median_of_sorted;
 use anyhow::Context;
 use nalgebra::{Isometry3, Rotation3, Translation3, UnitQuaternion, Vector3};
+use pinch_classify::preprocess::MAX_OUTPUT_PX;
 use pinch_sim::tactile::{PlacedObject, RenderOptions, press_to_depth, render};
 use pinch_tactile::cloud_io::{npy_bytes, write_atomic};
 use pinch_tactile::dbscan::dbscan;
@@ -339,8 +340,8 @@ fn classifier(run: &ClassifierRun, json: bool) -> anyhow::Result<()> {
     anyhow::ensure!(run.iterations > 0 && run.train_steps > 0, "--iterations and --train-steps must be at least 1");
     // The stem, the max-pool and three stride-2 stages divide the side by 32.
     anyhow::ensure!(
-        run.input_px >= 32,
-        "--input-px must be at least 32 (the network divides it by 32), got {}",
+        (32..=MAX_OUTPUT_PX).contains(&run.input_px),
+        "--input-px must be in 32..={MAX_OUTPUT_PX} (the network divides it by 32), got {}",
         run.input_px
     );
     let pool = rayon::ThreadPoolBuilder::new().num_threads(run.threads).build().context("building the thread pool")?;
