@@ -76,10 +76,26 @@ fn main() -> std::process::ExitCode {
     match result {
         Ok(()) => std::process::ExitCode::SUCCESS,
         Err(err) => {
-            eprintln!("error: {err:#}");
+            eprintln!("error: {}", error_report(&err));
             std::process::ExitCode::FAILURE
         }
     }
+}
+
+/// The error and its causes, as `{:#}` writes them, less the causes that the message above them
+/// already quotes: our typed errors put their source into their own message (so that a library
+/// user's `to_string()` is whole), which anyhow's chain would print a second time.
+fn error_report(err: &anyhow::Error) -> String {
+    let mut report = String::new();
+    for cause in err.chain() {
+        let text = cause.to_string();
+        if report.is_empty() {
+            report = text;
+        } else if !report.contains(&text) {
+            report = format!("{report}: {text}");
+        }
+    }
+    report
 }
 
 /// `pinch dataset stats DIR | head` closes our stdout early. Rust ignores SIGPIPE, so the next
@@ -97,4 +113,37 @@ fn init_logging(filter: &str) {
     let filter =
         tracing_subscriber::EnvFilter::try_new(filter).unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("warn"));
     tracing_subscriber::fmt().with_env_filter(filter).with_writer(std::io::stderr).init();
+}
+
+#[cfg(test)]
+mod tests {
+    use super::error_report;
+    use anyhow::Context;
+
+    /// An error that quotes its source in its message, as a thiserror `"{path}: {source}"` does.
+    #[derive(Debug)]
+    struct Quoting {
+        source: std::io::Error,
+    }
+
+    impl std::fmt::Display for Quoting {
+        fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+            write!(f, "data/x.png: {}", self.source)
+        }
+    }
+
+    impl std::error::Error for Quoting {
+        fn source(&self) -> Option<&(dyn std::error::Error + 'static)> {
+            Some(&self.source)
+        }
+    }
+
+    #[test]
+    fn a_cause_the_message_already_quotes_is_written_once() {
+        let io = std::io::Error::new(std::io::ErrorKind::NotFound, "No such file or directory (os error 2)");
+        let err = anyhow::Error::new(Quoting { source: io }).context("--depth");
+        assert_eq!(error_report(&err), "--depth: data/x.png: No such file or directory (os error 2)");
+        let plain: anyhow::Result<()> = Err(anyhow::anyhow!("bad value")).context("--seed");
+        assert_eq!(error_report(&plain.unwrap_err()), "--seed: bad value");
+    }
 }
