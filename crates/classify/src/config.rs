@@ -151,7 +151,8 @@ impl TrainConfig {
             return invalid("crop_px", "must be a positive number of pixels");
         }
         if !(32..=MAX_OUTPUT_PX).contains(&self.output_px) {
-            return invalid("output_px", "must be in 32..=1024 (ResNet18 downsamples 32×; the paper's is 300)");
+            let problem = format!("must be in 32..={MAX_OUTPUT_PX} (ResNet18 downsamples 32×; the paper's is 300)");
+            return invalid("output_px", &problem);
         }
         if self.epochs == 0 || self.batch_size == 0 || self.frames_per_press == Some(0) {
             return invalid("epochs, batch_size and frames_per_press", "must be at least 1");

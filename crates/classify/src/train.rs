@@ -37,6 +37,8 @@ pub enum TrainError {
     Model(#[from] ModelError),
     #[error("{0}")]
     Resume(String),
+    #[error("{0}: already exists; resume that run (`pinch train --resume`) or write the new model elsewhere")]
+    WouldOverwrite(std::path::PathBuf),
     #[error("torchvision weights: {0}")]
     Weights(String),
 }
@@ -148,10 +150,7 @@ fn initial_model(path: &Path, config: &TrainConfig, device: &Device) -> Result<(
 /// A fresh run must not replace a model (or a run in progress) without being asked to.
 fn refuse_to_overwrite(files: &ModelFiles) -> Result<(), TrainError> {
     match [files.weights.clone(), files.meta()].into_iter().find(|path| path.exists()) {
-        Some(existing) => Err(TrainError::Resume(format!(
-            "{}: already exists; resume that run (`pinch train --resume`) or write the new model elsewhere",
-            existing.display()
-        ))),
+        Some(existing) => Err(TrainError::WouldOverwrite(existing)),
         None => Ok(()),
     }
 }
