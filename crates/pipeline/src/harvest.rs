@@ -15,7 +15,7 @@ use pinch_core::RadialDepth;
 use pinch_core::dataset::{
     DatasetError, DatasetLayout, FORMAT, Manifest, PLANE_LABEL, PressEntry, PressMeta, TWO_SCREWS_LABEL, check_press_id,
 };
-use pinch_tactile::sensor::{Calibration, SensorError, deepest_deformation_m, read_depth_png_um};
+use pinch_tactile::sensor::{Calibration, SensorError, deepest_deformation_m, read_depth_png_um, read_rgb_png};
 use std::collections::BTreeMap;
 use std::ops::Range;
 use std::path::{Path, PathBuf};
@@ -81,7 +81,12 @@ pub fn harvest_run(
     let reference = calib.reference_depth();
     let mut summary = HarvestSummary::default();
     let mut presses = Vec::new();
+    let mut seen = std::collections::HashSet::new();
     for record in records_read.iter().filter(|r| attempts.as_ref().is_none_or(|a| a.contains(&r.attempt))) {
+        if !seen.insert(record.attempt) {
+            let detail = format!("attempt {} is recorded twice", record.attempt);
+            return Err(HarvestError::Invalid { path: records.to_owned(), detail });
+        }
         let Some(views) = saved_views(record, records)? else {
             summary.without_frames += 1;
             continue;
@@ -90,8 +95,14 @@ pub fn harvest_run(
             summary.without_ground_truth += 1;
             continue;
         };
+        if let Some(label) = held.iter().find(|&&l| !(1..=CATALOGUE_LABELS).contains(&l)) {
+            let detail = format!("attempt {}: held label {label} is not a catalogue object 1–20", record.attempt);
+            return Err(HarvestError::Invalid { path: records.to_owned(), detail });
+        }
         let mut indentation_m = 0.0f64;
         for view in &views {
+            let rgb = read_rgb_png(&view.rgb)?;
+            calib.check_size(rgb.width(), rgb.height(), &view.rgb.display().to_string())?;
             indentation_m = indentation_m.max(deepest_indentation_m(&view.depth, calib, &reference)?);
         }
         let meta = PressMeta {
@@ -119,6 +130,10 @@ pub fn harvest_run(
     })?;
     Ok(summary)
 }
+
+/// Catalogue objects are labels 1..=20 (DESIGN.md's label table); 21 and 22 are classes, not
+/// objects a simulator can report held.
+const CATALOGUE_LABELS: u8 = 20;
 
 /// The deepest gel indentation in a saved depth frame, metres.
 fn deepest_indentation_m(depth_png: &Path, calib: &Calibration, reference: &RadialDepth) -> Result<f64, HarvestError> {
@@ -328,6 +343,26 @@ mod tests {
         let err = harvest_run(&records, &out, &calib, Some(2..3), "a").unwrap_err().to_string();
         assert!(err.contains("attempt0002_left_rgb.png") && err.contains("missing"), "{err}");
         assert!(!out.exists());
+    }
+
+    #[test]
+    fn a_repeated_attempt_an_unknown_held_label_or_a_frame_of_another_size_is_refused() {
+        let calib = Calibration::densetact_default();
+        // Each case is a run of its own folder.
+        let refused = |attempt: usize, held: Vec<u8>, twice: bool, edit: fn(&AttemptRecord)| {
+            let dir = tempfile::tempdir().unwrap();
+            let record = record(dir.path(), &calib, attempt, Some(held), Some(0.004));
+            edit(&record);
+            let records = write_run(dir.path(), &if twice { vec![&record, &record] } else { vec![&record] });
+            let out = dir.path().join("inhand");
+            let err = harvest_run(&records, &out, &calib, None, "a").unwrap_err().to_string();
+            assert!(!out.exists(), "{err}");
+            err
+        };
+        assert!(refused(0, vec![5], true, |_| {}).contains("attempt 0 is recorded twice"));
+        assert!(refused(1, vec![99], false, |_| {}).contains("held label 99"));
+        let err = refused(2, vec![5], false, |r| write_rgb_png(&r.frames[0], &RgbImage::zeros(8, 8)).unwrap());
+        assert!(err.contains("attempt0002_right_rgb.png") && err.contains("8"), "{err}");
     }
 
     #[test]

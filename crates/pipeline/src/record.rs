@@ -169,6 +169,9 @@ pub fn read_records(path: &Path) -> Result<(RunHeader, Vec<AttemptRecord>, u64),
         complete_len += n as u64;
     }
     let header = header.ok_or_else(|| parse(1, "the file has no header line".into()))?;
+    if header.format != RunHeader::FORMAT {
+        return Err(parse(1, format!("format `{}`, expected `{}`", header.format, RunHeader::FORMAT)));
+    }
     Ok((header, records, complete_len))
 }
 
@@ -213,6 +216,15 @@ mod tests {
         writer.append(&record(2)).unwrap();
         let (_, records, _) = read_records(&path).unwrap();
         assert_eq!(records.iter().map(|r| r.attempt).collect::<Vec<_>>(), vec![0, 1, 2]);
+    }
+
+    #[test]
+    fn a_file_of_another_record_format_is_refused() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("attempts.jsonl");
+        std::fs::write(&path, "{\"format\":\"pinch-run/9\",\"configuration\":\"x\"}\n").unwrap();
+        let err = read_records(&path).unwrap_err().to_string();
+        assert!(err.contains("attempts.jsonl") && err.contains("`pinch-run/9`, expected `pinch-run/1`"), "{err}");
     }
 
     #[test]
