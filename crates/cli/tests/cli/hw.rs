@@ -138,6 +138,13 @@ fn bad_input_gets_a_clear_error() {
     let out = pinch(&["hw", "emulate", "--ids", "1-300"]);
     assert!(!out.status.success());
     assert!(text(&out.stderr).contains("--ids"), "{}", text(&out.stderr));
+
+    // Too slow a baud rate would make every reply timeout hours long; too long a run or delay
+    // does not fit a Duration.
+    let port = emulator.port.to_str().unwrap();
+    assert_fails_naming(&["hw", "scan", "--port", port, "--baud", "0"], &["baud rate 0", "at least 9600"]);
+    assert_fails_naming(&["hw", "emulate", "--duration-s", "1e20"], &["--duration-s 1e20", "too long"]);
+    assert_fails_naming(&["hw", "emulate", "--delay-ms", "1e300", "--duration-s", "0.1"], &["--delay-ms", "too long"]);
 }
 
 #[test]

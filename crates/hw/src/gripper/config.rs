@@ -149,6 +149,8 @@ pub enum ConfigError {
     InvalidDirection { joint: String, direction: i8 },
     #[error("joint {joint}: limits [{min_rad}, {max_rad}] rad are not an interval (expected finite min_rad < max_rad)")]
     InvalidLimits { joint: String, min_rad: f64, max_rad: f64 },
+    #[error("joint {joint}: zero_offset_rad {zero_offset_rad} (expected a finite angle)")]
+    InvalidZeroOffset { joint: String, zero_offset_rad: f64 },
     #[error("joint {joint}: home_rad {home_rad} is outside its limits [{min_rad}, {max_rad}]")]
     HomeOutsideLimits { joint: String, home_rad: f64, min_rad: f64, max_rad: f64 },
     #[error(
@@ -291,8 +293,11 @@ fn validate_joint(name: &str, joint: &JointConfig) -> Result<(), ConfigError> {
         return Err(ConfigError::InvalidDirection { joint: name.into(), direction: joint.direction });
     }
     let (min_rad, max_rad) = (joint.min_rad, joint.max_rad);
-    if !(min_rad.is_finite() && max_rad.is_finite() && min_rad < max_rad && joint.zero_offset_rad.is_finite()) {
+    if !(min_rad.is_finite() && max_rad.is_finite() && min_rad < max_rad) {
         return Err(ConfigError::InvalidLimits { joint: name.into(), min_rad, max_rad });
+    }
+    if !joint.zero_offset_rad.is_finite() {
+        return Err(ConfigError::InvalidZeroOffset { joint: name.into(), zero_offset_rad: joint.zero_offset_rad });
     }
     if !(min_rad..=max_rad).contains(&joint.home_rad) {
         return Err(ConfigError::HomeOutsideLimits { joint: name.into(), home_rad: joint.home_rad, min_rad, max_rad });
@@ -357,6 +362,8 @@ mod tests {
     fn bad_values_are_refused_with_the_joint_named() {
         let err = with_joint(|c| c.joints.get_mut("right_joint4").unwrap().direction = 2).unwrap_err();
         assert!(err.to_string().contains("right_joint4"), "{err}");
+        let err = with_joint(|c| c.joints.get_mut("right_joint1").unwrap().zero_offset_rad = f64::NAN).unwrap_err();
+        assert!(matches!(err, ConfigError::InvalidZeroOffset { .. }), "{err}");
         let err = with_joint(|c| c.joints.get_mut("right_joint1").unwrap().zero_offset_rad = 3.0).unwrap_err();
         assert!(matches!(err, ConfigError::OutsideMotorRange { .. }), "{err}");
         let err = with_joint(|c| c.joints.get_mut("left_joint1").unwrap().home_rad = 1.0).unwrap_err();
