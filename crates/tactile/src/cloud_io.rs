@@ -48,6 +48,8 @@ pub enum CloudIoError {
     Empty { path: PathBuf },
     #[error("{path}: point {index} is not finite: {point:?}")]
     NonFinite { path: PathBuf, index: usize, point: [f64; 3] },
+    #[error("{path}: point {index} is {point:?} m, beyond the ±3.4e38 m a 32-bit float holds")]
+    OutOfRange { path: PathBuf, index: usize, point: [f64; 3] },
     #[error("{path}: unknown point-cloud extension (expected .npy or .ply)")]
     UnknownExtension { path: PathBuf },
 }
@@ -103,7 +105,12 @@ fn to_cloud(path: &Path, rows: impl Iterator<Item = [f64; 3]>, unit: LengthUnit)
         if !p.iter().all(|c| c.is_finite()) {
             return Err(CloudIoError::NonFinite { path: path.to_path_buf(), index, point: p });
         }
-        points.push(Point3::new((p[0] * scale) as f32, (p[1] * scale) as f32, (p[2] * scale) as f32));
+        let point = Point3::new((p[0] * scale) as f32, (p[1] * scale) as f32, (p[2] * scale) as f32);
+        if !point.iter().all(|c| c.is_finite()) {
+            let metres = p.map(|c| c * scale);
+            return Err(CloudIoError::OutOfRange { path: path.to_path_buf(), index, point: metres });
+        }
+        points.push(point);
     }
     if points.is_empty() {
         return Err(CloudIoError::Empty { path: path.to_path_buf() });
@@ -300,6 +307,12 @@ mod tests {
         .unwrap();
         let cloud = read_ply_cloud(&ascii, LengthUnit::Millimetres).unwrap();
         assert!((cloud.points_m[1].z - 0.006).abs() < 1e-9);
+        // Finite in f64, but beyond f32: named as out of range, not as "not finite".
+        let huge = dir.path().join("huge.ply");
+        let header = "ply\nformat ascii 1.0\nelement vertex 1\nproperty double x\nproperty double y\nproperty double z\nend_header\n";
+        std::fs::write(&huge, format!("{header}1e300 0 0\n")).unwrap();
+        let err = read_ply_cloud(&huge, LengthUnit::Metres).unwrap_err().to_string();
+        assert!(err.contains("huge.ply") && err.contains("point 0") && err.contains("32-bit float"), "{err}");
     }
 
     #[test]

@@ -34,9 +34,9 @@ use serde::{Deserialize, Serialize};
 use std::ops::Range;
 use thiserror::Error;
 
-/// The two parameters of DBSCAN.
+/// The two parameters of DBSCAN; the defaults are perception's (eps 1 mm, 30 samples).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
+#[serde(default, deny_unknown_fields)]
 pub struct DbscanParams {
     /// Neighbourhood radius, metres.
     pub eps_m: f64,
@@ -75,6 +75,12 @@ impl Clustering {
     /// The labels as scikit-learn writes them: cluster number, or −1 for noise.
     pub fn sklearn_labels(&self) -> Vec<i64> {
         self.labels.iter().map(|l| l.map_or(-1, i64::from)).collect()
+    }
+}
+
+impl Default for DbscanParams {
+    fn default() -> Self {
+        Self { eps_m: 0.001, min_samples: 30 }
     }
 }
 

@@ -61,7 +61,7 @@ impl Default for PerceptionConfig {
             deformation_threshold_m: 0.003,
             undeformed_fraction: 0.04,
             max_points: 5000,
-            dbscan: DbscanParams { eps_m: 0.001, min_samples: 30 },
+            dbscan: DbscanParams::default(),
             max_clusters: 4,
             contact_fraction: 0.30,
             seed: 0,

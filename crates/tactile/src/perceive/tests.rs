@@ -317,3 +317,12 @@ fn the_vector_scan_equals_the_scalar_rule() {
     assert_eq!(Candidates::scan(&r, &vec![r0; r.len()], threshold).err(), Some(500));
     assert_eq!(Candidates::scan_uniform(&r, r0, &known, threshold).err(), Some(500));
 }
+
+#[test]
+fn a_config_file_keeps_the_defaults_of_the_keys_it_leaves_out() {
+    let config = PerceptionConfig::from_toml_str("[dbscan]\nmin_samples = 12\n", "p.toml").unwrap();
+    assert_eq!(config.dbscan, DbscanParams { min_samples: 12, ..DbscanParams::default() });
+    assert_eq!(config.max_points, PerceptionConfig::default().max_points);
+    let err = PerceptionConfig::from_toml_str("[dbscan]\neps = 1\n", "p.toml").unwrap_err().to_string();
+    assert!(err.contains("p.toml") && err.contains("eps"), "{err}");
+}
