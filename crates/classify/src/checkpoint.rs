@@ -249,8 +249,9 @@ pub fn read_meta(files: &ModelFiles) -> Result<ModelMeta, ModelError> {
 
 /// Loads a model onto `device`, checking its files against each other (see the module docs).
 pub fn load_model(files: &ModelFiles, device: &Device) -> Result<(ClassifierNet, ModelMeta), ModelError> {
-    let meta = read_meta(files)?;
+    // The weights first: they are the file the user named.
     let bytes = std::fs::read(&files.weights).map_err(io(&files.weights))?;
+    let meta = read_meta(files)?;
     if bytes.len() as u64 != meta.weights_bytes || format!("{:016x}", fnv1a64(&bytes)) != meta.weights_fnv1a {
         return Err(invalid(
             &files.weights,

@@ -116,13 +116,31 @@ fn check_resumable(stored: &TrainConfig, given: &TrainConfig, origin: &Path) -> 
     let comparable = |c: &TrainConfig| TrainConfig { epochs: 0, max_steps: None, name: String::new(), ..c.clone() };
     if comparable(stored) != comparable(given) {
         return Err(TrainError::Resume(format!(
-            "{}: the model was trained with config `{}`, which differs from `{}` in more than epochs / max_steps; resume with the same config",
+            "{}: the model was trained with config `{}`, which differs from `{}` in {} (only epochs and max_steps may change); resume with the same config",
             origin.display(),
             stored.name,
-            given.name
+            given.name,
+            differing_fields(&comparable(stored), &comparable(given)).join(", ")
         )));
     }
     Ok(())
+}
+
+/// The top-level fields whose values differ between two configs, as `field a → b`.
+fn differing_fields(a: &TrainConfig, b: &TrainConfig) -> Vec<String> {
+    let table = |c: &TrainConfig| match toml::Value::try_from(c) {
+        Ok(toml::Value::Table(t)) => t,
+        _ => toml::Table::new(),
+    };
+    let (a, b) = (table(a), table(b));
+    let mut keys: Vec<&String> = a.keys().chain(b.keys()).collect();
+    keys.sort();
+    keys.dedup();
+    let shown = |v: Option<&toml::Value>| v.map_or_else(|| "(absent)".to_owned(), ToString::to_string);
+    keys.into_iter()
+        .filter(|k| a.get(*k) != b.get(*k))
+        .map(|k| format!("{k} {} → {}", shown(a.get(k)), shown(b.get(k))))
+        .collect()
 }
 
 /// The model a fine-tuning run starts from, checked against the config's input.

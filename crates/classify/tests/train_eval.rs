@@ -200,7 +200,10 @@ fn resume_continues_from_the_checkpoint() {
     // A different schedule is refused rather than mixed in.
     let other = TrainConfig { learning_rate: 1.0, epochs: 3, ..tiny_config() };
     let err = train(dataset(), &files, &other, true, |_| {}).unwrap_err().to_string();
-    assert!(err.contains("r.json") && err.contains("same config"), "{err}");
+    assert!(
+        err.contains("r.json") && err.contains("same config") && err.contains("learning_rate 0.001 → 1.0"),
+        "{err}"
+    );
     // Resuming where nothing was saved names the missing sidecar.
     let none = ModelFiles::new(dir.path().join("none.safetensors"));
     let err = train(dataset(), &none, &two, true, |_| {}).unwrap_err().to_string();

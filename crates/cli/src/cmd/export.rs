@@ -10,7 +10,8 @@ pub struct Args {
     /// The trained model (NAME.safetensors with its NAME.json).
     #[arg(long)]
     model: PathBuf,
-    /// Where to write the copy (OUT.safetensors, OUT.json, OUT.split.json).
+    /// Where to write the copy's weights, e.g. NAME.safetensors; NAME.json and NAME.split.json
+    /// go beside them. None of the three may exist yet.
     #[arg(long)]
     out: PathBuf,
     /// Store convolutions and linear layers in f16 (batch norms stay f32).

@@ -105,7 +105,7 @@ fn train_eval_and_classify_from_the_command_line() {
         "--rgb",
         path_str(&press.join("right_rgb_001.png")),
     ]);
-    assert!(!bad.status.success() && text(&bad.stderr).contains("none.json"), "{}", text(&bad.stderr));
+    assert!(!bad.status.success() && text(&bad.stderr).contains("none.safetensors"), "{}", text(&bad.stderr));
     let bad = pinch(&[
         "classify",
         "--model",
