@@ -56,7 +56,10 @@ enum Command {
 fn main() -> std::process::ExitCode {
     die_quietly_on_a_closed_pipe();
     let cli = Cli::parse();
-    init_logging(&cli.log);
+    if let Err(err) = init_logging(&cli.log) {
+        eprintln!("error: {}", error_report(&err));
+        return std::process::ExitCode::FAILURE;
+    }
     let result = match cli.command {
         Command::Bench(args) => cmd::bench::run(args),
         Command::Classify(args) => cmd::classify::run(args),
@@ -109,10 +112,14 @@ fn die_quietly_on_a_closed_pipe() {
     }
 }
 
-fn init_logging(filter: &str) {
-    let filter =
-        tracing_subscriber::EnvFilter::try_new(filter).unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("warn"));
+fn init_logging(filter: &str) -> anyhow::Result<()> {
+    let filter = tracing_subscriber::EnvFilter::try_new(filter).map_err(|e| {
+        anyhow::anyhow!(
+            "--log {filter:?} (or PINCH_LOG): not a tracing filter ({e}); expected e.g. `info` or `pinch_sim=debug`"
+        )
+    })?;
     tracing_subscriber::fmt().with_env_filter(filter).with_writer(std::io::stderr).init();
+    Ok(())
 }
 
 #[cfg(test)]

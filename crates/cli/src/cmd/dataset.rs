@@ -3,10 +3,10 @@
 
 use anyhow::Context;
 use indicatif::{ProgressBar, ProgressStyle};
-use pinch_core::dataset::{DatasetLayout, MergeSource, counts_per_label, merge};
+use pinch_core::dataset::{DatasetLayout, Manifest, MergeSource, PLANE_LABEL, counts_per_label, merge};
 use pinch_pipeline::harvest::harvest_run;
 use pinch_sim::dataset::{DatasetSpec, generate};
-use pinch_tactile::sensor::{read_depth_png_um, read_rgb_png};
+use pinch_tactile::sensor::{Calibration, read_depth_png_um, read_rgb_png};
 use std::path::{Path, PathBuf};
 
 #[derive(clap::Args)]
@@ -129,6 +129,41 @@ fn parse_range(text: &str) -> Result<std::ops::Range<usize>, String> {
     Ok(start..end)
 }
 
+/// Every frame of the dataset that does not decode, or whose size is not the calibration's.
+fn frame_problems(layout: &DatasetLayout, manifest: &Manifest, calibration: &Calibration) -> Vec<String> {
+    let expected = (calibration.width(), calibration.height());
+    let size_problem = |path: &Path, size: (u32, u32)| {
+        (size != expected).then(|| {
+            format!(
+                "{}: {}×{} px, the calibration's frames are {}×{} px",
+                path.display(),
+                size.0,
+                size.1,
+                expected.0,
+                expected.1
+            )
+        })
+    };
+    let mut problems = Vec::new();
+    for press in &manifest.presses {
+        for sensor in &manifest.sensors {
+            for k in 0..press.frames {
+                let rgb_path = layout.rgb(&press.id, sensor, k);
+                match read_rgb_png(&rgb_path) {
+                    Ok(rgb) => problems.extend(size_problem(&rgb_path, (rgb.width(), rgb.height()))),
+                    Err(e) => problems.push(e.to_string()),
+                }
+                let depth_path = layout.depth(&press.id, sensor, k);
+                match read_depth_png_um(&depth_path) {
+                    Ok(depth) => problems.extend(size_problem(&depth_path, (depth.width(), depth.height()))),
+                    Err(e) => problems.push(e.to_string()),
+                }
+            }
+        }
+    }
+    problems
+}
+
 fn stats(dir: &Path) -> anyhow::Result<()> {
     let layout = DatasetLayout::new(dir);
     let manifest = layout.read_manifest()?;
@@ -138,22 +173,27 @@ fn stats(dir: &Path) -> anyhow::Result<()> {
         println!("{label:>5}  {presses:>7}  {frames:>6}");
     }
     let mut problems: Vec<String> = layout.check_files(&manifest).iter().map(ToString::to_string).collect();
-    if problems.is_empty() {
-        for press in &manifest.presses {
-            for sensor in &manifest.sensors {
-                for k in 0..press.frames {
-                    if let Err(e) = read_rgb_png(&layout.rgb(&press.id, sensor, k)) {
-                        problems.push(e.to_string());
-                    }
-                    if let Err(e) = read_depth_png_um(&layout.depth(&press.id, sensor, k)) {
-                        problems.push(e.to_string());
-                    }
-                }
-            }
-        }
+    let manifest_path = layout.manifest();
+    if manifest.sensors.is_empty() || manifest.presses.is_empty() {
+        problems.push(format!("{}: lists no sensors or no presses", manifest_path.display()));
+    }
+    if let Some(press) = manifest.presses.iter().find(|p| !(1..=PLANE_LABEL).contains(&p.label)) {
+        problems.push(format!(
+            "{}: press `{}` has label {}, expected a class 1–{PLANE_LABEL}",
+            manifest_path.display(),
+            press.id,
+            press.label
+        ));
+    }
+    let calibration = Calibration::from_path(&dir.join(&manifest.calibration));
+    if let Err(e) = &calibration {
+        problems.push(e.to_string());
+    }
+    if let (true, Ok(calibration)) = (problems.is_empty(), &calibration) {
+        problems.extend(frame_problems(&layout, &manifest, calibration));
     }
     if problems.is_empty() {
-        println!("integrity: every press complete, every frame decodes");
+        println!("integrity: every press complete, every frame decodes at the calibration's size");
         Ok(())
     } else {
         for p in problems.iter().take(20) {

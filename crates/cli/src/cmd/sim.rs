@@ -391,10 +391,7 @@ fn grasp(args: GraspArgs) -> anyhow::Result<()> {
     let calibration = super::calibration_or_default(args.calibration.as_deref(), "--calibration")?;
     let mut config = world_config(args.world.as_deref(), args.pile.seed, pile.clone(), "is set by --objects")?;
     config.camera.mount = camera_mount(args.camera_xyz_m.as_ref(), args.camera_rpy_deg.as_ref(), &config.camera.mount)?;
-    let started = Instant::now();
-    let mut world = SimWorld::new(config, calibration)
-        .context("building the simulated cell (--camera-xyz-m / --camera-rpy-deg / --objects)")?;
-    let settle_wall_s = started.elapsed().as_secs_f64();
+    // Every argument is checked before the pile is dropped and settled (about 18 s).
     let mut attempt = AttemptConfig { run_inhand: !args.no_inhand, ..AttemptConfig::default() };
     if let Some(force) = args.contact_stop_n {
         anyhow::ensure!(force.is_finite() && force > 0.0, "--contact-stop-n: expected a positive force, got {force}");
@@ -419,6 +416,13 @@ fn grasp(args: GraspArgs) -> anyhow::Result<()> {
         anyhow::ensure!(mm.is_finite(), "--grasp-depth-mm: expected a number, got {mm}");
         attempt.grasp.grasp_depth_m = mm * 1e-3;
     }
+    if let Some(dir) = &args.record {
+        anyhow::ensure!(!dir.exists() || dir.is_dir(), "--record {}: exists and is not a folder", dir.display());
+    }
+    let started = Instant::now();
+    let mut world = SimWorld::new(config, calibration)
+        .context("building the simulated cell (--camera-xyz-m / --camera-rpy-deg / --objects)")?;
+    let settle_wall_s = started.elapsed().as_secs_f64();
     let tools = AttemptTools::new(&world, &attempt)?;
     if let Some(dir) = &args.record {
         std::fs::create_dir_all(dir)

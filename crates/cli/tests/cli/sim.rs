@@ -3,6 +3,17 @@
 use crate::common::*;
 
 #[test]
+fn grasp_arguments_are_checked_before_the_pile_is_built() {
+    assert_fails_naming(&["sim", "grasp", "--contact-stop-n=-1"], &["--contact-stop-n", "positive force"]);
+    assert_fails_naming(&["sim", "grasp", "--objects", "3:99999999999"], &["--objects", "at most 4500"]);
+    let dir = tempfile::tempdir().unwrap();
+    let file = dir.path().join("taken");
+    std::fs::write(&file, "").unwrap();
+    assert_fails_naming(&["sim", "grasp", "--record", path_str(&file)], &["--record", "not a folder"]);
+    assert_fails_naming(&["--log", "[[[", "objects"], &["--log", "not a tracing filter"]);
+}
+
+#[test]
 fn unknown_label_is_refused() {
     let out = pinch(&["sim", "grasp", "--objects", "3:10,42:5"]);
     assert!(!out.status.success());
@@ -110,6 +121,14 @@ fn inhand_trials_report_a_tally_per_label_and_refuse_bad_input() {
     assert_eq!(labels, kept, "{manifest}");
     let stats = pinch(&["dataset", "stats", data_arg]);
     assert!(stats.status.success(), "{}", String::from_utf8_lossy(&stats.stderr));
+    // A frame of another size than the calibration's fails the integrity check, naming it.
+    let press = &manifest["presses"][0]["id"];
+    let frame = data.join("presses").join(press.as_str().unwrap()).join("right_depth_000.png");
+    let saved = std::fs::read(&frame).unwrap();
+    let small = pinch_core::RadialDepth::new(4, 3, vec![0.0155; 12]).unwrap();
+    pinch_tactile::sensor::write_depth_png_um(&frame, &small).unwrap();
+    assert_fails_naming(&["dataset", "stats", data_arg], &["right_depth_000.png", "4×3 px", "640×640"]);
+    std::fs::write(&frame, saved).unwrap();
     // Pinched by its head, a short screw is still sensed and held.
     let head = pinch(&["sim", "inhand", "--trials", "1", "--labels", "6", "--hold-by-head", "--json"]);
     assert!(head.status.success(), "{}", String::from_utf8_lossy(&head.stderr));
