@@ -58,6 +58,55 @@ pub fn build_folder<T, E>(
     built
 }
 
+/// Writes a set of files into the folder `dir` (created if missing) so that it gains all of them
+/// or none: `write` puts them into an empty staging folder inside `dir`, and only when it
+/// succeeds, and no staged name is taken by a folder in `dir`, are they moved in (replacing
+/// files of the same names). The staging folder is removed in every case, and a `dir` this call
+/// created is removed again when nothing was moved into it. `io_error` names the path of a failed
+/// file-system call in the caller's error type.
+pub fn write_files_together<T, E>(
+    dir: &Path,
+    io_error: impl Fn(PathBuf, std::io::Error) -> E,
+    write: impl FnOnce(&Path) -> Result<T, E>,
+) -> Result<T, E> {
+    let existed = dir.is_dir();
+    std::fs::create_dir_all(dir).map_err(|e| io_error(dir.to_owned(), e))?;
+    let staging = dir.join(format!(".staging.{}", std::process::id()));
+    let result = (|| {
+        if staging.exists() {
+            std::fs::remove_dir_all(&staging).map_err(|e| io_error(staging.clone(), e))?;
+        }
+        std::fs::create_dir(&staging).map_err(|e| io_error(staging.clone(), e))?;
+        let value = write(&staging)?;
+        move_into(&staging, dir, &io_error)?;
+        Ok(value)
+    })();
+    let _ = std::fs::remove_dir_all(&staging);
+    if result.is_err() && !existed {
+        // Only removes it while it is still empty.
+        let _ = std::fs::remove_dir(dir);
+    }
+    result
+}
+
+/// Moves every file of `staging` into `dir`, after checking that no folder there takes one of
+/// their names (the one failure of a rename within a folder that can be foreseen).
+fn move_into<E>(staging: &Path, dir: &Path, io_error: &impl Fn(PathBuf, std::io::Error) -> E) -> Result<(), E> {
+    let entries = std::fs::read_dir(staging).map_err(|e| io_error(staging.to_owned(), e))?;
+    let names = entries
+        .map(|entry| entry.map(|e| e.file_name()))
+        .collect::<std::io::Result<Vec<_>>>()
+        .map_err(|e| io_error(staging.to_owned(), e))?;
+    if let Some(taken) = names.iter().map(|name| dir.join(name)).find(|target| target.is_dir()) {
+        let refused = std::io::Error::new(std::io::ErrorKind::AlreadyExists, "is a folder, so no file was written");
+        return Err(io_error(taken, refused));
+    }
+    for name in &names {
+        std::fs::rename(staging.join(name), dir.join(name)).map_err(|e| io_error(dir.join(name), e))?;
+    }
+    Ok(())
+}
+
 /// `dir/.name.<pid>.tmp`: hidden, in the same folder (so the rename stays on one file system),
 /// and distinct per process.
 fn temporary_sibling(path: &Path) -> PathBuf {
@@ -68,6 +117,35 @@ fn temporary_sibling(path: &Path) -> PathBuf {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_set_of_files_arrives_whole_or_not_at_all() {
+        let dir = tempfile::tempdir().unwrap();
+        let out = dir.path().join("out");
+        let io = |path: PathBuf, e: std::io::Error| format!("{}: {e}", path.display());
+        let write_two = |stage: &Path| -> Result<(), String> {
+            write_atomic(&stage.join("a.txt"), b"new a").map_err(|e| e.to_string())?;
+            write_atomic(&stage.join("b.txt"), b"new b").map_err(|e| e.to_string())
+        };
+        // A failed write leaves no trace, not even the folder it created.
+        let failed: Result<(), String> = write_files_together(&out, io, |stage| {
+            write_atomic(&stage.join("a.txt"), b"x").unwrap();
+            Err("stopped".into())
+        });
+        assert_eq!(failed.unwrap_err(), "stopped");
+        assert!(!out.exists());
+        write_files_together(&out, io, write_two).unwrap();
+        assert_eq!(std::fs::read(out.join("b.txt")).unwrap(), b"new b");
+        // A folder where one file goes: nothing is moved in, the old files stay.
+        std::fs::write(out.join("a.txt"), b"old a").unwrap();
+        std::fs::remove_file(out.join("b.txt")).unwrap();
+        std::fs::create_dir(out.join("b.txt")).unwrap();
+        let err = write_files_together(&out, io, write_two).unwrap_err();
+        assert!(err.contains("b.txt") && err.contains("is a folder"), "{err}");
+        assert_eq!(std::fs::read(out.join("a.txt")).unwrap(), b"old a");
+        let left: Vec<_> = std::fs::read_dir(&out).unwrap().map(|e| e.unwrap().file_name()).collect();
+        assert_eq!(left.len(), 2, "no staging folder left: {left:?}");
+    }
 
     #[test]
     fn a_folder_appears_whole_or_not_at_all() {

@@ -61,18 +61,19 @@ fn write(path: &Path, bytes: &[u8]) -> anyhow::Result<()> {
 }
 
 fn write_outputs(out: &Path, report: &EvalReport) -> anyhow::Result<()> {
-    std::fs::create_dir_all(out).with_context(|| format!("--out {}", out.display()))?;
-    write(&out.join("confusion.csv"), report.confusion.to_csv().as_bytes())?;
-    for (name, labels, title) in
-        [("screws", &SCREW_LABELS, "Screws (1-9, 21, 22)"), ("daily", &DAILY_LABELS, "Daily objects (10-20)")]
-    {
-        let sub = report.confusion.restricted(labels);
-        write(&out.join(format!("confusion_{name}.csv")), sub.to_csv().as_bytes())?;
-        let png = out.join(format!("confusion_{name}.png"));
-        pinch_viz::confusion::draw_confusion_png(&png, title, &sub.labels, &sub.counts)
-            .with_context(|| format!("drawing {}", png.display()))?;
-    }
-    write(&out.join("eval.json"), serde_json::to_string_pretty(report)?.as_bytes())
+    super::write_files_together(out, |stage| {
+        write(&stage.join("confusion.csv"), report.confusion.to_csv().as_bytes())?;
+        for (name, labels, title) in
+            [("screws", &SCREW_LABELS, "Screws (1-9, 21, 22)"), ("daily", &DAILY_LABELS, "Daily objects (10-20)")]
+        {
+            let sub = report.confusion.restricted(labels);
+            write(&stage.join(format!("confusion_{name}.csv")), sub.to_csv().as_bytes())?;
+            let png = stage.join(format!("confusion_{name}.png"));
+            pinch_viz::confusion::draw_confusion_png(&png, title, &sub.labels, &sub.counts)
+                .with_context(|| format!("drawing confusion_{name}.png"))?;
+        }
+        write(&stage.join("eval.json"), serde_json::to_string_pretty(report)?.as_bytes())
+    })
 }
 
 fn percent(x: f64) -> String {

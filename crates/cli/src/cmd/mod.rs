@@ -80,6 +80,18 @@ pub fn median_of_sorted(sorted: &[f64]) -> Option<f64> {
     }
 }
 
+/// [`pinch_core::fs::write_files_together`] for a command's `--out DIR`: the folder gains all of
+/// the command's files or none of them.
+pub fn write_files_together(
+    dir: &std::path::Path,
+    write: impl FnOnce(&std::path::Path) -> anyhow::Result<()>,
+) -> anyhow::Result<()> {
+    use anyhow::Context;
+    let io_error =
+        |path: std::path::PathBuf, e: std::io::Error| anyhow::Error::new(e).context(path.display().to_string());
+    pinch_core::fs::write_files_together(dir, io_error, write).with_context(|| format!("--out {}", dir.display()))
+}
+
 #[cfg(test)]
 mod tests {
     use super::median_of_sorted;

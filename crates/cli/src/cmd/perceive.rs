@@ -146,7 +146,6 @@ fn write_outputs(
     input: &Input,
     perception: &Perception,
 ) -> anyhow::Result<()> {
-    std::fs::create_dir_all(dir).with_context(|| format!("--out {}: cannot create the folder", dir.display()))?;
     let calib = perceiver.calibration();
     let (labels, base) = match input {
         Input::Depth(depth) => (perceiver.label_image(depth, perception)?, overlay::depth_preview(depth, calib)),
@@ -156,10 +155,12 @@ fn write_outputs(
         Some(path) => read_rgb(path, &labels)?,
         None => base,
     };
-    sensor::write_gray8_png(&dir.join("labels.png"), labels.width, labels.height, &labels.labels)?;
-    write_coloured_ply(&dir.join("clusters.ply"), &perception.points_m, &overlay::point_colours(perception))?;
-    sensor::write_rgb_png(&dir.join("overlay.png"), &overlay::overlay(&base, &labels, perception))?;
-    Ok(())
+    super::write_files_together(dir, |stage| {
+        sensor::write_gray8_png(&stage.join("labels.png"), labels.width, labels.height, &labels.labels)?;
+        write_coloured_ply(&stage.join("clusters.ply"), &perception.points_m, &overlay::point_colours(perception))?;
+        sensor::write_rgb_png(&stage.join("overlay.png"), &overlay::overlay(&base, &labels, perception))?;
+        Ok(())
+    })
 }
 
 fn read_rgb(path: &Path, labels: &LabelImage) -> anyhow::Result<RgbImage> {

@@ -140,11 +140,6 @@ fn write_outputs(
     args: &Args,
     scene: Vec<serde_json::Value>,
 ) -> anyhow::Result<()> {
-    std::fs::create_dir_all(out).with_context(|| format!("--out {}: cannot create the folder", out.display()))?;
-    sensor::write_rgb_png(&out.join("rgb.png"), &frame.rgb)?;
-    sensor::write_depth_png_um(&out.join("depth.png"), &frame.depth)?;
-    sensor::write_depth_densetact_png(&out.join("depth_densetact.png"), &frame.depth, calib)?;
-    sensor::write_gray8_png(&out.join("mask.png"), calib.width(), calib.height(), &frame.mask)?;
     let contact_pixels: Vec<usize> =
         (1..=scene.len()).map(|k| frame.mask.iter().filter(|&&m| m as usize == k).count()).collect();
     let meta = serde_json::json!({
@@ -162,7 +157,14 @@ fn write_outputs(
             "mask.png": "8-bit contact mask: 0 none, k = k-th object",
         },
     });
-    sensor::write_atomic(&out.join("meta.json"), serde_json::to_string_pretty(&meta)?.as_bytes())?;
+    super::write_files_together(out, |stage| {
+        sensor::write_rgb_png(&stage.join("rgb.png"), &frame.rgb)?;
+        sensor::write_depth_png_um(&stage.join("depth.png"), &frame.depth)?;
+        sensor::write_depth_densetact_png(&stage.join("depth_densetact.png"), &frame.depth, calib)?;
+        sensor::write_gray8_png(&stage.join("mask.png"), calib.width(), calib.height(), &frame.mask)?;
+        sensor::write_atomic(&stage.join("meta.json"), serde_json::to_string_pretty(&meta)?.as_bytes())?;
+        Ok(())
+    })?;
     println!(
         "wrote rgb.png, depth.png, depth_densetact.png, mask.png, meta.json to {} ({} contact pixels)",
         out.display(),

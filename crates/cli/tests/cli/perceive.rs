@@ -55,6 +55,15 @@ fn depth_png_gives_one_contact_and_writes_the_pictures() {
     assert_eq!(cloud.len() as u64, report["sampled_points"].as_u64().unwrap());
     let overlay = sensor::read_rgb_png(&out_dir.join("overlay.png")).unwrap();
     assert_eq!((overlay.width(), overlay.height()), (640, 640));
+    // A folder where the overlay goes: none of the three pictures is written.
+    let blocked = dir.path().join("blocked");
+    std::fs::create_dir_all(blocked.join("overlay.png")).unwrap();
+    assert_fails_naming(
+        &["perceive", "--depth", path_str(&png), "--out", path_str(&blocked)],
+        &["overlay.png", "is a folder"],
+    );
+    let left: Vec<_> = std::fs::read_dir(&blocked).unwrap().map(|e| e.unwrap().file_name()).collect();
+    assert_eq!(left, ["overlay.png"], "no labels.png, clusters.ply or staging folder");
 
     // The same frame in the real sensor's 8-bit encoding, recognised automatically.
     let png8 = dir.path().join("depth8.png");
