@@ -79,6 +79,16 @@ pub fn read_npy_cloud(path: &Path, unit: LengthUnit) -> Result<PointCloud, Cloud
     if shape.len() != 2 || shape[1] != 3 {
         return Err(npy_error(format!("shape {shape:?}, expected (N, 3)")));
     }
+    if let npyz::DType::Plain(t) = npy.dtype() {
+        let claimed = shape[0].saturating_mul(3).saturating_mul(t.size_field());
+        if claimed > bytes.len() as u64 {
+            return Err(npy_error(format!(
+                "the header claims {} rows ({claimed} bytes of data), but the file holds {} bytes",
+                shape[0],
+                bytes.len()
+            )));
+        }
+    }
     let order = npy.order();
     let values: Vec<f64> = match npy.dtype() {
         npyz::DType::Plain(t) if t.type_char() == npyz::TypeChar::Float && t.size_field() == 4 => {
@@ -286,6 +296,19 @@ mod tests {
         assert!(matches!(read_cloud(&garbage, LengthUnit::Metres), Err(CloudIoError::Npy { .. })));
         let missing = dir.path().join("missing.npy");
         assert!(read_cloud(&missing, LengthUnit::Metres).unwrap_err().to_string().contains("missing.npy"));
+        // A header that claims far more rows than the file holds (its padding keeps its length).
+        let two = npy_bytes(&[Point3::new(0.0, 0.0, 0.01); 2]);
+        let (shape, padding) = (b"(2, 3", b"          ");
+        let find = |needle: &[u8]| two.windows(needle.len()).position(|w| w == needle).unwrap();
+        let (at_shape, at_padding) = (find(shape), find(padding));
+        let lying_bytes =
+            [&two[..at_shape], b"(900000000000, 3", &two[at_shape + shape.len()..at_padding], &two[at_padding + 11..]]
+                .concat();
+        assert_eq!(lying_bytes.len(), two.len());
+        let lying = dir.path().join("lying.npy");
+        std::fs::write(&lying, lying_bytes).unwrap();
+        let err = read_cloud(&lying, LengthUnit::Metres).unwrap_err().to_string();
+        assert!(err.contains("lying.npy") && err.contains("claims 900000000000 rows"), "{err}");
         assert!(matches!(
             read_cloud(Path::new("a.xyz"), LengthUnit::Metres),
             Err(CloudIoError::UnknownExtension { .. })

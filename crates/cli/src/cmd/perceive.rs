@@ -39,8 +39,9 @@ pub struct Args {
     /// A measured undeformed frame (16-bit µm PNG) as the reference, instead of the gel sphere.
     #[arg(long)]
     reference: Option<PathBuf>,
-    /// The sensor's RGB image, to draw the overlay on (default: a grey picture of the depth).
-    #[arg(long)]
+    /// The sensor's RGB image, to draw the overlay on (default: a grey picture of the depth);
+    /// only the overlay of `--out` uses it.
+    #[arg(long, requires = "out")]
     rgb: Option<PathBuf>,
     /// Write `labels.png` (8-bit, 0 = none, 1..4), `clusters.ply` (the clustered cloud, coloured)
     /// and `overlay.png` (clusters over the sensor image) into this folder.

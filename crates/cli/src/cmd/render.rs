@@ -23,7 +23,7 @@ pub struct Args {
     pose: Option<String>,
     /// Press depth, mm: the objects move together along the fingertip's −z axis until their
     /// deepest point is this far into the undeformed gel. Without it the poses are used as given.
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     depth_mm: Option<f64>,
     /// Render a rigid sphere of this radius (mm) pressed at the apex instead of objects.
     #[arg(long)]

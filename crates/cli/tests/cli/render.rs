@@ -89,6 +89,8 @@ fn bad_input_names_the_flag_or_file() {
         &["--pose", "outside the sensor"],
     );
     assert_fails_naming(&["render", "--sphere-mm", "5", "--out", out], &["--depth-mm"]);
+    assert_fails_naming(&["render", "--sphere-mm", "5", "--depth-mm", "-1", "--out", out], &["--depth-mm", "≥ 0"]);
+    assert_fails_naming(&["perceive", "--depth", "x.png", "--rgb", "y.png"], &["--out"]);
     let calib = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../assets/densetact.toml");
     let text = std::fs::read_to_string(calib).unwrap();
     let bad = dir.path().join("bad_calib.toml");

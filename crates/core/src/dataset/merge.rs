@@ -31,6 +31,10 @@ impl MergeSource {
             Some((dir, n)) if !dir.is_empty() && n.chars().all(|c| c.is_ascii_digit()) && !n.is_empty() => {
                 (dir, n.parse::<usize>().map_err(|e| format!("`{text}`: copies `{n}`: {e}"))?)
             }
+            // A signed number is a mistyped count, not the end of a folder name.
+            Some((dir, n)) if !dir.is_empty() && n.parse::<i64>().is_ok() => {
+                return Err(format!("`{text}`: copies must be in 1..={MAX_COPIES}, got {n}"));
+            }
             _ => (text, 1),
         };
         if !(1..=MAX_COPIES).contains(&copies) {
@@ -311,5 +315,6 @@ mod tests {
         assert!(MergeSource::parse("data/a:0").unwrap_err().contains("1..=1000"));
         assert!(MergeSource::parse("data/a:1001").unwrap_err().contains("got 1001"));
         assert!(MergeSource::parse("data/a:99999999999999999999").is_err());
+        assert!(MergeSource::parse("data/a:-1").unwrap_err().contains("got -1"));
     }
 }
