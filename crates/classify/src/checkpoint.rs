@@ -18,7 +18,7 @@
 
 use crate::config::TrainConfig;
 use crate::model::{ClassifierNet, NUM_CLASSES, NetConfig};
-use crate::preprocess::MAX_OUTPUT_PX;
+use crate::preprocess::{MAX_CROP_PX, MAX_OUTPUT_PX};
 use crate::{CHANNELS, ChannelStats, CropConfig};
 use burn::prelude::*;
 use burn::store::{FloatCastAdapter, HalfPrecisionAdapter, ModuleSnapshot, SafetensorsStore};
@@ -121,10 +121,10 @@ impl ModelMeta {
                 ),
             ));
         }
-        if !(self.crop.crop_px.is_finite() && self.crop.crop_px > 0.0) {
+        if !(self.crop.crop_px.is_finite() && self.crop.crop_px > 0.0 && self.crop.crop_px <= MAX_CROP_PX) {
             return Err(invalid(
                 path,
-                format!("crop.crop_px {} must be a positive number of pixels", self.crop.crop_px),
+                format!("crop.crop_px {} must be a number of pixels in (0, {MAX_CROP_PX}]", self.crop.crop_px),
             ));
         }
         let stats = self.stats.mean.iter().zip(&self.stats.std);
@@ -322,11 +322,24 @@ pub fn export_model(from: &ModelFiles, to: &ModelFiles, precision: StoredPrecisi
         return Err(invalid(&existing, "already exists; export to a new name"));
     }
     let (net, meta) = load_model(from, &Device::flex())?;
-    save_model_as(to, &net, &meta, precision)?;
-    if from.split().exists() {
-        let split = std::fs::read(from.split()).map_err(io(&from.split()))?;
-        write(&to.split(), &split)?;
-    }
+    let Some(name) = to.weights.file_name() else {
+        return Err(invalid(&to.weights, "has no file name"));
+    };
+    let dir = match to.weights.parent() {
+        Some(parent) if !parent.as_os_str().is_empty() => parent,
+        _ => Path::new("."),
+    };
+    // The weights, the sidecar and the split arrive together or not at all.
+    let io_error = |path: PathBuf, source| ModelError::Io { path, source };
+    pinch_core::fs::write_files_together(dir, io_error, |stage| {
+        let staged = ModelFiles::new(stage.join(name));
+        save_model_as(&staged, &net, &meta, precision)?;
+        if from.split().exists() {
+            let split = std::fs::read(from.split()).map_err(io(&from.split()))?;
+            write(&staged.split(), &split)?;
+        }
+        Ok(())
+    })?;
     read_meta(to)
 }
 

@@ -21,7 +21,7 @@
 //! - random 180° turns (`augment_half_turn`): the PCA angle the crop is turned by is defined
 //!   only up to π, so both orientations occur at inference.
 
-use crate::preprocess::MAX_OUTPUT_PX;
+use crate::preprocess::{MAX_CROP_PX, MAX_OUTPUT_PX};
 use serde::{Deserialize, Serialize};
 use std::path::Path;
 use thiserror::Error;
@@ -147,8 +147,8 @@ impl TrainConfig {
     pub fn validate(&self, origin: &str) -> Result<(), ConfigError> {
         let invalid =
             |field, problem: &str| Err(ConfigError::Invalid { origin: origin.into(), field, problem: problem.into() });
-        if !(self.crop_px.is_finite() && self.crop_px > 0.0) {
-            return invalid("crop_px", "must be a positive number of pixels");
+        if !(self.crop_px.is_finite() && self.crop_px > 0.0 && self.crop_px <= MAX_CROP_PX) {
+            return invalid("crop_px", "must be a number of pixels in (0, 4096]");
         }
         if !(32..=MAX_OUTPUT_PX).contains(&self.output_px) {
             let problem = format!("must be in 32..={MAX_OUTPUT_PX} (ResNet18 downsamples 32×; the paper's is 300)");

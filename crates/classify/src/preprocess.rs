@@ -20,6 +20,9 @@ pub const CHANNELS: usize = 5;
 /// The largest network input side, pixels: over three times the paper's 300, and a bound on
 /// the memory of one crop batch.
 pub const MAX_OUTPUT_PX: usize = 1024;
+/// The largest crop side, sensor pixels: a sensor frame's side at most
+/// (`pinch_tactile::sensor::MAX_IMAGE_SIDE_PX`).
+pub const MAX_CROP_PX: f64 = 4096.0;
 
 /// The crop's geometry.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]

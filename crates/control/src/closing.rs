@@ -86,6 +86,10 @@ pub struct TactileClosing {
     pub regrip_after_lift: bool,
 }
 
+/// The smallest closing step: below it, the separation stops changing in f64 before the loop
+/// reaches its floor (and closing by micrometres is no closing).
+const MIN_STEP_M: f64 = 1e-6;
+
 impl TactileClosing {
     pub fn validate(&self) -> Result<(), String> {
         let lengths = [
@@ -95,6 +99,9 @@ impl TactileClosing {
         ];
         if let Some((name, v)) = first_not_positive(&lengths) {
             return Err(format!("`{name}` must be a positive length in metres, got {v}"));
+        }
+        if self.step_m < MIN_STEP_M {
+            return Err(format!("`step_m` must be at least {MIN_STEP_M} m, got {}", self.step_m));
         }
         if self.min_separation_m > self.start_separation_m {
             return Err(format!(
@@ -262,6 +269,12 @@ mod tests {
         let (outcome, _, read) = run_sides(&right_only, 0.0385, 0.0365);
         assert!((outcome.sensed_at_m - 0.038).abs() < 1e-9, "{outcome:?}");
         assert!(read.iter().all(|&side| side == Right));
+    }
+
+    #[test]
+    fn a_step_too_small_to_move_the_fingers_is_refused() {
+        let err = TactileClosing { step_m: 1e-300, ..TactileClosing::default() }.validate().unwrap_err();
+        assert!(err.contains("step_m") && err.contains("at least 0.000001"), "{err}");
     }
 
     #[test]

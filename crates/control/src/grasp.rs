@@ -137,7 +137,7 @@ pub fn plan_grasp(frame: &DepthFrame, bowl: &BowlRegion, config: &GraspConfig) -
     let centre = bowl.rim_centre_w;
     let horizontal = |p: &Point3<f64>| ((p.x - centre.x).powi(2) + (p.y - centre.y).powi(2)).sqrt();
     let in_bowl: Vec<Point3<f64>> = frame_points_w(frame)?.into_iter().filter(|p| horizontal(p) <= inside).collect();
-    if in_bowl.len() < config.min_bowl_points {
+    if in_bowl.len() < config.min_bowl_points.max(1) {
         return Err(GraspError::InadequateFrame(format!(
             "{} valid points inside the bowl rim, need {}",
             in_bowl.len(),
@@ -183,8 +183,10 @@ impl GraspConfig {
         if !self.grasp_depth_m.is_finite() {
             return Err(GraspError::Config(format!("`grasp_depth_m` must be finite, got {}", self.grasp_depth_m)));
         }
-        if self.top_points == 0 || self.min_window_points == 0 {
-            return Err(GraspError::Config("`top_points` and `min_window_points` must be at least 1".into()));
+        if self.top_points == 0 || self.min_window_points == 0 || self.min_bowl_points == 0 {
+            return Err(GraspError::Config(
+                "`top_points`, `min_window_points` and `min_bowl_points` must be at least 1".into(),
+            ));
         }
         Ok(())
     }
@@ -316,6 +318,12 @@ mod tests {
             }
         }
         DepthFrame { intrinsics, depth_m: depth, pose_w_camera, stamp_s: 0.0 }
+    }
+
+    #[test]
+    fn a_config_that_could_plan_on_no_points_is_refused() {
+        let err = GraspConfig { min_bowl_points: 0, ..GraspConfig::default() }.validate().unwrap_err();
+        assert!(err.to_string().contains("min_bowl_points"), "{err}");
     }
 
     #[test]

@@ -225,8 +225,9 @@ fn convert_geometry(g: &urdf_rs::Geometry) -> CollisionGeometry {
 fn convert_joint(j: &urdf_rs::Joint) -> Result<JointModel, String> {
     let limits = || {
         let (lower, upper) = (j.limit.lower, j.limit.upper);
-        if lower.is_nan() || upper.is_nan() || lower > upper {
-            Err(format!("joint `{}` has limits [{lower}, {upper}], expected lower ≤ upper", j.name))
+        // A finite span is what sampling, clamping and the controllers' bounds need.
+        if !((upper - lower).is_finite() && lower <= upper) {
+            Err(format!("joint `{}` has limits [{lower}, {upper}], expected finite lower ≤ upper", j.name))
         } else {
             Ok((lower, upper))
         }
@@ -317,7 +318,12 @@ mod tests {
             <joint name="j" type="revolute"><parent link="a"/><child link="b"/><axis xyz="1 0 0"/>
             <limit lower="1" upper="-1" effort="1" velocity="1"/></joint></robot>"#;
         let err = RobotModel::from_urdf_str(inverted, "i.urdf").unwrap_err();
-        assert!(err.to_string().contains("expected lower ≤ upper"), "{err}");
+        assert!(err.to_string().contains("expected finite lower ≤ upper"), "{err}");
+        for (lower, upper) in [("-1e308", "1e308"), ("-inf", "0")] {
+            let unbounded = inverted.replace(r#"lower="1" upper="-1""#, &format!(r#"lower="{lower}" upper="{upper}""#));
+            let err = RobotModel::from_urdf_str(&unbounded, "u.urdf").unwrap_err();
+            assert!(err.to_string().contains("expected finite lower ≤ upper"), "{lower}..{upper}: {err}");
+        }
         let zero_axis = r#"<robot name="x"><link name="a"/><link name="b"/>
             <joint name="j" type="continuous"><parent link="a"/><child link="b"/><axis xyz="0 0 0"/></joint></robot>"#;
         assert!(RobotModel::from_urdf_str(zero_axis, "z.urdf").unwrap_err().to_string().contains("zero axis"));

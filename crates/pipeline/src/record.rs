@@ -76,6 +76,8 @@ pub enum RecordError {
     Io { path: PathBuf, source: std::io::Error },
     #[error("{path}, line {line}: not a pinch record: {detail}")]
     Parse { path: PathBuf, line: usize, detail: String },
+    #[error("{path}: attempt {attempt} cannot be written as JSON (is a frame path not UTF-8?): {detail}")]
+    Unwritable { path: PathBuf, attempt: usize, detail: String },
     #[error("{path} exists; pass --resume to continue it or choose another output folder")]
     Exists { path: PathBuf },
     #[error(
@@ -129,7 +131,13 @@ impl RecordWriter {
 
     /// Writes one record and flushes it to disk.
     pub fn append(&mut self, record: &AttemptRecord) -> Result<(), RecordError> {
-        self.append_line(&serde_json::to_string(record).expect("records serialise"))?;
+        // Serialising fails only on a frame path that is not UTF-8.
+        let line = serde_json::to_string(record).map_err(|e| RecordError::Unwritable {
+            path: self.path.clone(),
+            attempt: record.attempt,
+            detail: e.to_string(),
+        })?;
+        self.append_line(&line)?;
         self.written += 1;
         Ok(())
     }
@@ -225,6 +233,21 @@ mod tests {
         std::fs::write(&path, "{\"format\":\"pinch-run/9\",\"configuration\":\"x\"}\n").unwrap();
         let err = read_records(&path).unwrap_err().to_string();
         assert!(err.contains("attempts.jsonl") && err.contains("`pinch-run/9`, expected `pinch-run/1`"), "{err}");
+    }
+
+    #[cfg(unix)]
+    #[test]
+    fn a_record_with_a_frame_path_json_cannot_hold_is_an_error() {
+        use std::os::unix::ffi::OsStrExt;
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("attempts.jsonl");
+        let mut writer = RecordWriter::create(&path, &RunHeader::new("x")).unwrap();
+        let mut bad = record(4);
+        bad.frames = vec![PathBuf::from(std::ffi::OsStr::from_bytes(b"/tmp/\xff/frame.png"))];
+        let err = writer.append(&bad).unwrap_err().to_string();
+        assert!(err.contains("attempts.jsonl") && err.contains("attempt 4"), "{err}");
+        writer.append(&record(5)).unwrap();
+        assert_eq!(read_records(&path).unwrap().1.len(), 1, "the failed record left nothing behind");
     }
 
     #[test]

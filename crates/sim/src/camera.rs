@@ -72,6 +72,15 @@ impl Default for WristCameraConfig {
 impl WristCameraConfig {
     pub fn validate(&self) -> Result<(), String> {
         let k = &self.intrinsics;
+        let sides = 1..=pinch_tactile::sensor::MAX_IMAGE_SIDE_PX;
+        if !(sides.contains(&k.width) && sides.contains(&k.height)) {
+            return Err(format!(
+                "camera intrinsics: {}×{} px, expected 1..={} px a side",
+                k.width,
+                k.height,
+                pinch_tactile::sensor::MAX_IMAGE_SIDE_PX
+            ));
+        }
         if k.width == 0 || k.height == 0 || !(k.fx > 0.0 && k.fy > 0.0 && k.fx.is_finite() && k.fy.is_finite()) {
             return Err(format!("camera intrinsics must have a positive size and focal lengths, got {k:?}"));
         }

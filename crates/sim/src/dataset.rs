@@ -279,6 +279,11 @@ fn provenance(spec: &DatasetSpec) -> Vec<(String, String)> {
     ]
 }
 
+/// The most frames one press may record (the paper records 50), and presses one class may have:
+/// bounds on what a mistyped count makes the generator plan and allocate.
+pub const MAX_FRAMES_PER_PRESS: usize = 10_000;
+pub const MAX_PRESSES_PER_CLASS: usize = 100_000;
+
 /// Generates (or resumes) a dataset in `out`. `progress(done, total)` is called after each
 /// press. The manifest is rewritten after every press, so it always lists what is complete.
 pub fn generate(
@@ -291,6 +296,12 @@ pub fn generate(
         return Err(DatasetGenError::Spec(
             "presses per class, frames per press and the label list must be non-empty".into(),
         ));
+    }
+    if spec.frames_per_press > MAX_FRAMES_PER_PRESS || spec.presses_per_class > MAX_PRESSES_PER_CLASS {
+        return Err(DatasetGenError::Spec(format!(
+            "{} frames per press and {} presses per class; at most {MAX_FRAMES_PER_PRESS} and {MAX_PRESSES_PER_CLASS}",
+            spec.frames_per_press, spec.presses_per_class
+        )));
     }
     if let Some(bad) = spec.labels.iter().find(|l| !(1..=22).contains(*l)) {
         return Err(DatasetGenError::Spec(format!("label {bad} is not a class (1–22)")));

@@ -818,11 +818,13 @@ impl TactileRenderer {
     #[allow(clippy::needless_range_loop)]
     fn deform(&self, overlaps: &[Option<Overlap>], gel: &GelModel, depth: &mut [f32]) -> Option<Rect> {
         let pitch = self.pixel_pitch_m;
-        let window = (gel.peak_window_m / pitch).ceil() as usize;
+        // A window wider than the image covers it all; the clamp keeps a calibration with a
+        // tiny pixel pitch from asking for one of usize::MAX pixels.
+        let window = ((gel.peak_window_m / pitch).ceil() as usize).min(self.width.max(self.height));
         let contacts: Vec<Option<BodyContact>> =
             overlaps.iter().map(|hits| hits.as_ref().and_then(|hits| self.body_contact(hits, window))).collect();
         let region = contacts.iter().flatten().map(|c| c.touched).reduce(|a, b| a.union(&b))?;
-        let grow = (gel.skirt_range_m / pitch).ceil() as usize + 1;
+        let grow = ((gel.skirt_range_m / pitch).ceil() as usize).min(self.width.max(self.height)) + 1;
         let area = region.grown(grow, self.width, self.height);
         let (aw, ah) = (area.width(), area.height());
         let Gathered { contact_depth, contact_radius, floor } = gather(overlaps, &contacts, area);

@@ -82,6 +82,10 @@ pub enum PerceptionError {
     BadDepth { u: u32, v: u32, value: f32 },
     #[error("point {index} of the cloud is not finite: {point:?}")]
     NonFinitePoint { index: usize, point: [f32; 3] },
+    #[error(
+        "point {index} of the cloud, {point:?} m, lies {radius_m} m from the fingertip centre: more than 1 m outside the gel, so not a tactile point (is the cloud in millimetres? pass --mm)"
+    )]
+    FarPoint { index: usize, point: [f32; 3], radius_m: f32 },
     #[error(transparent)]
     Dbscan(#[from] DbscanError),
 }
@@ -265,7 +269,11 @@ impl Perceiver {
         let projected: Vec<([f32; 2], f32)> = cloud.points_m.iter().map(|p| self.project(p)).collect();
         let r: Vec<f32> = cloud.points_m.iter().map(|p| p.coords.norm()).collect();
         let r0: Vec<f32> = projected.iter().map(|&(_, r0)| r0).collect();
-        let candidates = Candidates::scan(&r, &r0, self.threshold()).expect("finite points have finite radii");
+        // The scan refuses δ < −1 m, which a finite point farther than 1 m beyond the gel has.
+        let candidates = Candidates::scan(&r, &r0, self.threshold()).map_err(|index| {
+            let p = cloud.points_m[index];
+            PerceptionError::FarPoint { index, point: [p.x, p.y, p.z], radius_m: r[index] }
+        })?;
         let chosen = candidates.sample(&self.config);
         let input = SampledPoints {
             points: chosen.iter().map(|&i| cloud.points_m[i as usize]).collect(),

@@ -86,3 +86,19 @@ fn depth_png_points_land_on_the_surface() {
     let worst = cloud.points_m.iter().zip(&truth.points_m).map(|(a, b)| (a - b).norm()).fold(0.0f32, f32::max);
     assert!(worst < 1e-6, "worst round-trip error {worst} m");
 }
+
+#[test]
+fn a_png_larger_than_any_sensor_frame_is_refused_before_it_is_decoded() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("wide.png");
+    let mut bytes = Vec::new();
+    {
+        let mut encoder = png::Encoder::new(&mut bytes, 5000, 1);
+        encoder.set_color(png::ColorType::Grayscale);
+        encoder.set_depth(png::BitDepth::Sixteen);
+        encoder.write_header().unwrap().write_image_data(&vec![0; 10_000]).unwrap();
+    }
+    std::fs::write(&path, bytes).unwrap();
+    let err = read_depth_png_um(&path).unwrap_err().to_string();
+    assert!(err.contains("wide.png") && err.contains("5000×1 px") && err.contains("4096"), "{err}");
+}

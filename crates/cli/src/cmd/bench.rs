@@ -158,8 +158,7 @@ fn perception(
     };
     let perceiver = Perceiver::new(&calib, config)?;
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
-    let mut depths = Vec::with_capacity(frames);
-    let mut objects_per_frame = Vec::with_capacity(frames);
+    let (mut depths, mut objects_per_frame) = (Vec::new(), Vec::new());
     for k in 0..frames {
         let objects = random_press(&calib, &mut rng, 1 + k % 4)?;
         objects_per_frame.push(objects.len());

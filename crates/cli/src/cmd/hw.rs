@@ -212,6 +212,8 @@ fn model_name(model: u16) -> &'static str {
 }
 
 fn scan(port: &Path, baud: u32, timeout_ms: u64, json: bool) -> anyhow::Result<()> {
+    // A scan waits this long for each of 253 IDs.
+    ensure!((1..=10_000).contains(&timeout_ms), "--timeout-ms {timeout_ms}: expected 1..=10000 ms per ID");
     let mut bus = DxlBus::open(port, baud, Duration::from_millis(timeout_ms))
         .with_context(|| format!("--port {}", port.display()))?;
     let found = bus.scan()?;

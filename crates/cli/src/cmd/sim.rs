@@ -428,7 +428,7 @@ fn grasp(args: GraspArgs) -> anyhow::Result<()> {
         std::fs::create_dir_all(dir)
             .with_context(|| format!("--record {}: cannot create the folder", dir.display()))?;
     }
-    let mut outcomes = Vec::with_capacity(args.attempts);
+    let mut outcomes = Vec::new();
     for i in 0..args.attempts {
         if world.remaining().next().is_none() {
             eprintln!("the bowl is empty after {i} attempts");

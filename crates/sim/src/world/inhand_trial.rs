@@ -140,7 +140,7 @@ pub fn run_inhand_trials<E: From<WorldError>>(
         return Err(WorldError::Config("the flange did not reach the trial pose".into()).into());
     }
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
-    let mut out = Vec::with_capacity(trials);
+    let mut out = Vec::new();
     for i in 0..trials {
         let mut trial = run_trial(world, &tools, config, labels[i % labels.len()], &mut rng)?;
         each(&mut trial)?;

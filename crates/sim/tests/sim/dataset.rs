@@ -74,12 +74,17 @@ fn press_plans_are_deterministic_and_cover_every_class() {
 }
 
 #[test]
-fn a_label_list_with_a_repeat_or_an_unknown_class_is_refused_before_anything_is_written() {
+fn a_bad_spec_is_refused_before_anything_is_written() {
     let calib = Calibration::densetact_default();
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("d");
-    for (labels, expected) in [(vec![3, 3], "label 3 is listed twice"), (vec![3, 99], "label 99 is not a class")] {
-        let err = generate(&out, &calib, &DatasetSpec { labels, ..spec() }, |_, _| {}).unwrap_err().to_string();
+    let cases = [
+        (DatasetSpec { labels: vec![3, 3], ..spec() }, "label 3 is listed twice"),
+        (DatasetSpec { labels: vec![3, 99], ..spec() }, "label 99 is not a class"),
+        (DatasetSpec { frames_per_press: usize::MAX, ..spec() }, "at most 10000"),
+    ];
+    for (spec, expected) in cases {
+        let err = generate(&out, &calib, &spec, |_, _| {}).unwrap_err().to_string();
         assert!(err.contains(expected), "{err}");
         assert!(!out.exists(), "{expected}: nothing written");
     }

@@ -326,3 +326,10 @@ fn a_config_file_keeps_the_defaults_of_the_keys_it_leaves_out() {
     let err = PerceptionConfig::from_toml_str("[dbscan]\neps = 1\n", "p.toml").unwrap_err().to_string();
     assert!(err.contains("p.toml") && err.contains("eps"), "{err}");
 }
+
+#[test]
+fn a_cloud_point_far_outside_the_gel_is_an_error() {
+    let far = PointCloud::new(vec![Point3::new(0.0, 0.0, 0.011), Point3::new(2.0, 0.0, 0.0)]);
+    let err = perceive_cloud(&far, &calib(), &PerceptionConfig::default()).unwrap_err().to_string();
+    assert!(err.contains("point 1") && err.contains("--mm"), "{err}");
+}

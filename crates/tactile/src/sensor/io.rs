@@ -58,6 +58,13 @@ fn decode_png(path: &Path) -> Result<Png, SensorError> {
     let mut decoder = png::Decoder::new(Cursor::new(bytes));
     decoder.set_transformations(png::Transformations::EXPAND);
     let mut reader = decoder.read_info().map_err(|e| unreadable(e.to_string()))?;
+    let (width, height) = (reader.info().width, reader.info().height);
+    if width > super::MAX_IMAGE_SIDE_PX || height > super::MAX_IMAGE_SIDE_PX {
+        return Err(SensorError::Png {
+            path: path.to_path_buf(),
+            detail: format!("{width}×{height} px; a sensor frame has at most {} px a side", super::MAX_IMAGE_SIDE_PX),
+        });
+    }
     let size = reader.output_buffer_size().ok_or_else(|| unreadable("the image is too large".into()))?;
     let mut data = vec![0; size];
     let frame = reader.next_frame(&mut data).map_err(|e| unreadable(e.to_string()))?;
