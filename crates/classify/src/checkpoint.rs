@@ -233,8 +233,12 @@ pub fn save_model_as(
         ..meta.clone()
     };
     meta.check(&files.meta())?;
+    // Serialised before anything is written: it fails only on a config path that is not UTF-8.
+    let sidecar = serde_json::to_string_pretty(&meta).map_err(|e| {
+        invalid(&files.meta(), format!("cannot be written as JSON (is a path in the config not UTF-8?): {e}"))
+    })?;
     write(&files.weights, &bytes)?;
-    write(&files.meta(), serde_json::to_string_pretty(&meta).expect("model meta serialises").as_bytes())
+    write(&files.meta(), sidecar.as_bytes())
 }
 
 /// Reads and checks a sidecar.

@@ -148,7 +148,7 @@ impl TrainConfig {
         let invalid =
             |field, problem: &str| Err(ConfigError::Invalid { origin: origin.into(), field, problem: problem.into() });
         if !(self.crop_px.is_finite() && self.crop_px > 0.0 && self.crop_px <= MAX_CROP_PX) {
-            return invalid("crop_px", "must be a number of pixels in (0, 4096]");
+            return invalid("crop_px", &format!("must be a number of pixels in (0, {MAX_CROP_PX}]"));
         }
         if !(32..=MAX_OUTPUT_PX).contains(&self.output_px) {
             let problem = format!("must be in 32..={MAX_OUTPUT_PX} (ResNet18 downsamples 32×; the paper's is 300)");

@@ -22,7 +22,7 @@ pub const CHANNELS: usize = 5;
 pub const MAX_OUTPUT_PX: usize = 1024;
 /// The largest crop side, sensor pixels: a sensor frame's side at most
 /// (`pinch_tactile::sensor::MAX_IMAGE_SIDE_PX`).
-pub const MAX_CROP_PX: f64 = 4096.0;
+pub const MAX_CROP_PX: f64 = pinch_tactile::sensor::MAX_IMAGE_SIDE_PX as f64;
 
 /// The crop's geometry.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]

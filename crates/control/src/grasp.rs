@@ -137,7 +137,7 @@ pub fn plan_grasp(frame: &DepthFrame, bowl: &BowlRegion, config: &GraspConfig) -
     let centre = bowl.rim_centre_w;
     let horizontal = |p: &Point3<f64>| ((p.x - centre.x).powi(2) + (p.y - centre.y).powi(2)).sqrt();
     let in_bowl: Vec<Point3<f64>> = frame_points_w(frame)?.into_iter().filter(|p| horizontal(p) <= inside).collect();
-    if in_bowl.len() < config.min_bowl_points.max(1) {
+    if in_bowl.len() < config.min_bowl_points {
         return Err(GraspError::InadequateFrame(format!(
             "{} valid points inside the bowl rim, need {}",
             in_bowl.len(),

@@ -63,7 +63,8 @@ pub fn build_folder<T, E>(
 /// succeeds, and no staged name is taken by a folder in `dir`, are they moved in (replacing
 /// files of the same names). The staging folder is removed in every case, and a `dir` this call
 /// created is removed again when nothing was moved into it. `io_error` names the path of a failed
-/// file-system call in the caller's error type.
+/// file-system call in the caller's error type. The one gap: a rename that fails after others
+/// succeeded (a disk error within one folder) leaves the files moved so far.
 pub fn write_files_together<T, E>(
     dir: &Path,
     io_error: impl Fn(PathBuf, std::io::Error) -> E,

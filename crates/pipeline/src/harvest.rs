@@ -95,7 +95,7 @@ pub fn harvest_run(
             summary.without_ground_truth += 1;
             continue;
         };
-        if let Some(label) = held.iter().find(|&&l| !(1..=CATALOGUE_LABELS).contains(&l)) {
+        if let Some(label) = held.iter().find(|&&l| !(1..TWO_SCREWS_LABEL).contains(&l)) {
             let detail = format!("attempt {}: held label {label} is not a catalogue object 1–20", record.attempt);
             return Err(HarvestError::Invalid { path: records.to_owned(), detail });
         }
@@ -130,10 +130,6 @@ pub fn harvest_run(
     })?;
     Ok(summary)
 }
-
-/// Catalogue objects are labels 1..=20 (DESIGN.md's label table); 21 and 22 are classes, not
-/// objects a simulator can report held.
-const CATALOGUE_LABELS: u8 = 20;
 
 /// The deepest gel indentation in a saved depth frame, metres.
 fn deepest_indentation_m(depth_png: &Path, calib: &Calibration, reference: &RadialDepth) -> Result<f64, HarvestError> {

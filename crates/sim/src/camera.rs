@@ -72,6 +72,7 @@ impl Default for WristCameraConfig {
 impl WristCameraConfig {
     pub fn validate(&self) -> Result<(), String> {
         let k = &self.intrinsics;
+        // The tactile frames' bound serves the camera's too: a D435 depth frame is 1280×720.
         let sides = 1..=pinch_tactile::sensor::MAX_IMAGE_SIDE_PX;
         if !(sides.contains(&k.width) && sides.contains(&k.height)) {
             return Err(format!(
@@ -81,8 +82,8 @@ impl WristCameraConfig {
                 pinch_tactile::sensor::MAX_IMAGE_SIDE_PX
             ));
         }
-        if k.width == 0 || k.height == 0 || !(k.fx > 0.0 && k.fy > 0.0 && k.fx.is_finite() && k.fy.is_finite()) {
-            return Err(format!("camera intrinsics must have a positive size and focal lengths, got {k:?}"));
+        if !(k.fx > 0.0 && k.fy > 0.0 && k.fx.is_finite() && k.fy.is_finite()) {
+            return Err(format!("camera intrinsics must have positive, finite focal lengths, got {k:?}"));
         }
         if !(self.min_range_m >= 0.0 && self.max_range_m > self.min_range_m) {
             return Err(format!(

@@ -729,11 +729,18 @@ impl TactileRenderer {
     /// The gel's displacement over `area` before smoothing: the contact depth inside the
     /// contacts, the skirt of the nearest contact-boundary point outside (module docs of
     /// [`GelModel`], steps 1–3).
+    /// A gel length in (rounded) pixels, at most the image's side: a window wider than the image
+    /// covers it all, and a calibration with a tiny pixel pitch must not ask for one of
+    /// usize::MAX pixels.
+    fn image_span_px(&self, pixels: f64) -> usize {
+        (pixels as usize).min(self.width.max(self.height))
+    }
+
     fn skirt(&self, area: Rect, contact_depth: &[f64], contact_radius: &[f64], gel: &GelModel) -> Vec<f64> {
         let (aw, ah) = (area.width(), area.height());
         let seeds: Vec<bool> = contact_depth.iter().map(|d| d.is_finite()).collect();
         let nearest = gel::nearest_seed(&seeds, aw, ah);
-        let smoothing = (gel.edge_smoothing_m / self.pixel_pitch_m).round() as usize;
+        let smoothing = self.image_span_px((gel.edge_smoothing_m / self.pixel_pitch_m).round());
         let edge_depth = gel::smoothed_boundary_depth(contact_depth, aw, ah, smoothing);
         let (radius, width) = (self.calib.radius_m(), self.width);
         let mut displacement = vec![0.0f64; aw * ah];
@@ -818,13 +825,11 @@ impl TactileRenderer {
     #[allow(clippy::needless_range_loop)]
     fn deform(&self, overlaps: &[Option<Overlap>], gel: &GelModel, depth: &mut [f32]) -> Option<Rect> {
         let pitch = self.pixel_pitch_m;
-        // A window wider than the image covers it all; the clamp keeps a calibration with a
-        // tiny pixel pitch from asking for one of usize::MAX pixels.
-        let window = ((gel.peak_window_m / pitch).ceil() as usize).min(self.width.max(self.height));
+        let window = self.image_span_px((gel.peak_window_m / pitch).ceil());
         let contacts: Vec<Option<BodyContact>> =
             overlaps.iter().map(|hits| hits.as_ref().and_then(|hits| self.body_contact(hits, window))).collect();
         let region = contacts.iter().flatten().map(|c| c.touched).reduce(|a, b| a.union(&b))?;
-        let grow = ((gel.skirt_range_m / pitch).ceil() as usize).min(self.width.max(self.height)) + 1;
+        let grow = self.image_span_px((gel.skirt_range_m / pitch).ceil()) + 1;
         let area = region.grown(grow, self.width, self.height);
         let (aw, ah) = (area.width(), area.height());
         let Gathered { contact_depth, contact_radius, floor } = gather(overlaps, &contacts, area);

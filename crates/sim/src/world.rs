@@ -194,7 +194,7 @@ impl PileSpec {
         }
         match self.total() {
             n if n > MAX_PILE_OBJECTS => {
-                Err(format!("the pile would hold {n} objects; at most {MAX_PILE_OBJECTS} fit in the bowl"))
+                Err(format!("the pile would hold {n} objects; a pile holds at most {MAX_PILE_OBJECTS}"))
             }
             _ => Ok(()),
         }

@@ -240,10 +240,10 @@ impl TryFrom<CalibrationFile> for Calibration {
 
     fn try_from(file: CalibrationFile) -> Result<Self, FieldProblem> {
         let image = &file.image;
-        let sides = [image.width_px, image.height_px];
-        if sides.iter().any(|&side| side == 0 || side > MAX_IMAGE_SIDE_PX) {
+        let sides = [("image.width_px", image.width_px), ("image.height_px", image.height_px)];
+        if let Some((field, _)) = sides.iter().find(|(_, side)| !(1..=MAX_IMAGE_SIDE_PX).contains(side)) {
             return Err(problem(
-                "image.width_px",
+                field,
                 format!(
                     "image is {}×{} px, expected both sides in 1..={MAX_IMAGE_SIDE_PX} px",
                     image.width_px, image.height_px
@@ -717,7 +717,7 @@ mod tests {
     fn contradictory_fields_are_named() {
         let cases: [(Edit, &str); 7] = [
             (|f| f.image.width_px = 0, "image.width_px"),
-            (|f| f.image.height_px = 4_000_000_000, "image.width_px"),
+            (|f| f.image.height_px = 4_000_000_000, "image.height_px"),
             (|f| f.depth_encoding.min_mm = 16.0, "depth_encoding.min_mm"),
             (|f| f.depth_encoding.max_mm = 10.0, "depth_encoding.max_mm"),
             (|f| f.image.center_px = [700.0, 10.0], "image.center_px"),

@@ -131,18 +131,8 @@ fn parse_range(text: &str) -> Result<std::ops::Range<usize>, String> {
 
 /// Every frame of the dataset that does not decode, or whose size is not the calibration's.
 fn frame_problems(layout: &DatasetLayout, manifest: &Manifest, calibration: &Calibration) -> Vec<String> {
-    let expected = (calibration.width(), calibration.height());
-    let size_problem = |path: &Path, size: (u32, u32)| {
-        (size != expected).then(|| {
-            format!(
-                "{}: {}×{} px, the calibration's frames are {}×{} px",
-                path.display(),
-                size.0,
-                size.1,
-                expected.0,
-                expected.1
-            )
-        })
+    let size_problem = |path: &Path, (width, height): (u32, u32)| {
+        calibration.check_size(width, height, &path.display().to_string()).err().map(|e| e.to_string())
     };
     let mut problems = Vec::new();
     for press in &manifest.presses {

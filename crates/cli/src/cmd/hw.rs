@@ -1,6 +1,6 @@
 //! `pinch hw emulate|scan|gripper`: the Dynamixel bus of the real gripper, and its emulator.
 
-use anyhow::{Context, bail, ensure};
+use anyhow::{Context, ensure};
 use pinch_core::GRIPPER_JOINT_COUNT;
 use pinch_hw::DxlBus;
 use pinch_hw::control_table::{MODEL_2XL430_W250, MODEL_XL430_W250};
@@ -168,13 +168,13 @@ fn emulate(args: EmulateArgs) -> anyhow::Result<()> {
 
 /// How long `--duration-s` lets the emulator serve; `None` is until killed.
 fn serve_limit(duration_s: Option<f64>) -> anyhow::Result<Option<Duration>> {
-    match duration_s {
-        Some(s) if s.is_finite() && s > 0.0 => Duration::try_from_secs_f64(s)
-            .map(Some)
-            .map_err(|_| anyhow::anyhow!("--duration-s {s:e} is too long to wait")),
-        Some(s) => bail!("--duration-s {s} must be a positive number of seconds"),
-        None => Ok(None),
-    }
+    duration_s.map(|s| wait_duration("--duration-s", s)).transpose()
+}
+
+/// `seconds` given to `flag` as a Duration: positive, finite and not too long to wait.
+fn wait_duration(flag: &str, seconds: f64) -> anyhow::Result<Duration> {
+    ensure!(seconds.is_finite() && seconds > 0.0, "{flag} {seconds} must be a positive number of seconds");
+    Duration::try_from_secs_f64(seconds).map_err(|_| anyhow::anyhow!("{flag} {seconds:e} is too long to wait"))
 }
 
 fn serve(emulator: &Emulator, limit: Option<Duration>) -> anyhow::Result<()> {
@@ -289,13 +289,11 @@ fn move_and_report(
     tolerance_rad: f64,
     json: bool,
 ) -> anyhow::Result<()> {
-    ensure!(wait_s.is_finite() && wait_s > 0.0, "--wait-s {wait_s} must be a positive number of seconds");
+    let wait = wait_duration("--wait-s", wait_s)?;
     ensure!(tolerance_rad.is_finite() && tolerance_rad > 0.0, "--tolerance-rad {tolerance_rad} must be positive");
     // Refuse an out-of-limits target before torque is touched.
     gripper.check_targets(targets)?;
     gripper.enable_torque()?;
-    let wait =
-        Duration::try_from_secs_f64(wait_s).map_err(|_| anyhow::anyhow!("--wait-s {wait_s:e} is too long to wait"))?;
     let state = gripper.move_to(targets, tolerance_rad, wait)?;
     if json {
         println!("{}", serde_json::json!({ "joints": JOINT_NAMES, "positions_rad": state.positions_rad }));

@@ -3,7 +3,7 @@
 use crate::common::*;
 
 #[test]
-fn grasp_arguments_are_checked_before_the_pile_is_built() {
+fn grasp_arguments_and_the_log_filter_are_refused_naming_the_flag() {
     assert_fails_naming(&["sim", "grasp", "--contact-stop-n=-1"], &["--contact-stop-n", "positive force"]);
     assert_fails_naming(&["sim", "grasp", "--objects", "3:99999999999"], &["--objects", "at most 4500"]);
     let dir = tempfile::tempdir().unwrap();
@@ -127,7 +127,7 @@ fn inhand_trials_report_a_tally_per_label_and_refuse_bad_input() {
     let saved = std::fs::read(&frame).unwrap();
     let small = pinch_core::RadialDepth::new(4, 3, vec![0.0155; 12]).unwrap();
     pinch_tactile::sensor::write_depth_png_um(&frame, &small).unwrap();
-    assert_fails_naming(&["dataset", "stats", data_arg], &["right_depth_000.png", "4×3 px", "640×640"]);
+    assert_fails_naming(&["dataset", "stats", data_arg], &["right_depth_000.png", "image is 4×3, expected 640×640"]);
     std::fs::write(&frame, saved).unwrap();
     // Pinched by its head, a short screw is still sensed and held.
     let head = pinch(&["sim", "inhand", "--trials", "1", "--labels", "6", "--hold-by-head", "--json"]);

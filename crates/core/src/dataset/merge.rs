@@ -32,7 +32,7 @@ impl MergeSource {
                 (dir, n.parse::<usize>().map_err(|e| format!("`{text}`: copies `{n}`: {e}"))?)
             }
             // A signed number is a mistyped count, not the end of a folder name.
-            Some((dir, n)) if !dir.is_empty() && n.parse::<i64>().is_ok() => {
+            Some((dir, n)) if !dir.is_empty() && n.strip_prefix('-').is_some_and(|d| d.parse::<u64>().is_ok()) => {
                 return Err(format!("`{text}`: copies must be in 1..={MAX_COPIES}, got {n}"));
             }
             _ => (text, 1),
