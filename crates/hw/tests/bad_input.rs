@@ -70,6 +70,11 @@ fn a_config_with_two_joints_on_one_id_or_a_missing_joint_is_refused_before_openi
     let mut config = GripperConfig::standard();
     config.joints.remove("right_joint3");
     assert!(matches!(config.validate(), Err(ConfigError::MissingJoint(name)) if name == "right_joint3"));
+    // On a bus the caller opened, too: the config is checked before the motors are asked.
+    let bus = pinch_hw::DxlBus::open(emulator.device_path(), 1_000_000, Duration::from_millis(20)).unwrap();
+    let err = HwGripper::with_bus(bus, config).unwrap_err();
+    assert!(matches!(&err, GripperError::Config(e) if matches!(&**e, ConfigError::MissingJoint(_))), "{err}");
+    assert_eq!(emulator.instructions_received(), 0);
 }
 
 #[test]

@@ -99,13 +99,16 @@ impl HwGripper {
     /// hardware error, and configure them (position mode, profile). Commands need
     /// [`HwGripper::enable_torque`] first, which checks the joint limits.
     pub fn open(port: impl AsRef<Path>, config: GripperConfig) -> Result<Self, GripperError> {
+        // Checked before the port is opened, so a bad config never touches the bus.
         config.validate().map_err(|e| GripperError::Config(Arc::new(e)))?;
         let bus = DxlBus::open(port, config.baud, config.reply_timeout())?;
         Self::with_bus(bus, config)
     }
 
-    /// As [`HwGripper::open`] on an already open bus.
+    /// As [`HwGripper::open`] on an already open bus. The config is checked here too: a
+    /// hand-built one may lack a joint, which the motor table below would index.
     pub fn with_bus(bus: DxlBus, config: GripperConfig) -> Result<Self, GripperError> {
+        config.validate().map_err(|e| GripperError::Config(Arc::new(e)))?;
         let ids = config.ids();
         let mut gripper = Self { bus, config, ids, fault: None, torque_enabled: false, last_ticks: None };
         gripper.check_motors()?;
