@@ -163,6 +163,7 @@ fn stats(dir: &Path) -> anyhow::Result<()> {
         println!("{label:>5}  {presses:>7}  {frames:>6}");
     }
     let mut problems: Vec<String> = layout.check_files(&manifest).iter().map(ToString::to_string).collect();
+    // A dataset to train on, beyond the files a merge source needs: sensors, presses, classes.
     let manifest_path = layout.manifest();
     if manifest.sensors.is_empty() || manifest.presses.is_empty() {
         problems.push(format!("{}: lists no sensors or no presses", manifest_path.display()));
@@ -175,12 +176,14 @@ fn stats(dir: &Path) -> anyhow::Result<()> {
             press.label
         ));
     }
-    let calibration = Calibration::from_path(&dir.join(&manifest.calibration));
-    if let Err(e) = &calibration {
-        problems.push(e.to_string());
-    }
-    if let (true, Ok(calibration)) = (problems.is_empty(), &calibration) {
-        problems.extend(frame_problems(&layout, &manifest, calibration));
+    // A missing calibration file is already among check_files' problems.
+    let calibration_path = dir.join(&manifest.calibration);
+    match calibration_path.is_file().then(|| Calibration::from_path(&calibration_path)) {
+        Some(Err(e)) => problems.push(e.to_string()),
+        Some(Ok(calibration)) if problems.is_empty() => {
+            problems.extend(frame_problems(&layout, &manifest, &calibration));
+        }
+        _ => {}
     }
     if problems.is_empty() {
         println!("integrity: every press complete, every frame decodes at the calibration's size");
