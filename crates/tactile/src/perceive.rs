@@ -35,6 +35,11 @@ use std::path::Path;
 use thiserror::Error;
 use wide::{f32x8, i8x16, i16x8, u8x16};
 
+/// How much deeper than the calibration's largest indentation a reading may be before it is
+/// refused, metres: room for image noise and the 1 µm steps of pinch's depth PNG. A reading
+/// beyond it is no gel surface; most often the file holds δ, or millimetres of another sensor.
+pub const DEPTH_TOLERANCE_M: f64 = 1e-3;
+
 /// Every parameter of the perception step; the defaults are the paper's (§III-B).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
@@ -80,6 +85,12 @@ pub enum PerceptionError {
     Sensor(#[from] SensorError),
     #[error("radial depth at pixel ({u}, {v}) is {value} m; expected a finite radius ≥ 0 or NaN for no reading")]
     BadDepth { u: u32, v: u32, value: f32 },
+    /// A reading closer to the hemisphere centre than the gel can be pressed: the reference less
+    /// the calibration's largest indentation, less [`DEPTH_TOLERANCE_M`].
+    #[error(
+        "{at} lies {radius_m} m from the fingertip centre, closer than the gel can be pressed ({min_radius_m} m: the undeformed radius less the calibration's largest indentation); is it a radial depth r, not a deformation δ?"
+    )]
+    DeeperThanGel { at: String, radius_m: f32, min_radius_m: f32 },
     #[error("point {index} of the cloud is not finite: {point:?}")]
     NonFinitePoint { index: usize, point: [f32; 3] },
     #[error(
@@ -234,8 +245,8 @@ impl Perceiver {
     pub fn perceive_depth(&self, depth: &RadialDepth) -> Result<Perception, PerceptionError> {
         self.calibration.check_size(depth.width(), depth.height(), "radial depth")?;
         let candidates = match &self.uniform_reference {
-            Some((r0, known)) => Candidates::scan_uniform(depth.r_m(), *r0, known, self.threshold()),
-            None => Candidates::scan(depth.r_m(), self.reference.r_m(), self.threshold()),
+            Some((r0, known)) => Candidates::scan_uniform(depth.r_m(), *r0, known, self.limits()),
+            None => Candidates::scan(depth.r_m(), self.reference.r_m(), self.limits()),
         }
         .map_err(|i| self.bad_depth(depth, i))?;
         let chosen = candidates.sample(&self.config);
@@ -269,9 +280,18 @@ impl Perceiver {
         let projected: Vec<([f32; 2], f32)> = cloud.points_m.iter().map(|p| self.project(p)).collect();
         let r: Vec<f32> = cloud.points_m.iter().map(|p| p.coords.norm()).collect();
         let r0: Vec<f32> = projected.iter().map(|&(_, r0)| r0).collect();
-        // The scan refuses δ < −1 m, which a finite point farther than 1 m beyond the gel has.
-        let candidates = Candidates::scan(&r, &r0, self.threshold()).map_err(|index| {
+        // The scan refuses δ < −1 m, which a finite point farther than 1 m beyond the gel has,
+        // and a point deeper than the gel's travel.
+        let candidates = Candidates::scan(&r, &r0, self.limits()).map_err(|index| {
             let p = cloud.points_m[index];
+            if r0[index] - r[index] > self.deepest() {
+                let at = format!("point {index} of the cloud, {:?} m,", [p.x, p.y, p.z]);
+                return PerceptionError::DeeperThanGel {
+                    at,
+                    radius_m: r[index],
+                    min_radius_m: r0[index] - self.deepest(),
+                };
+            }
             PerceptionError::FarPoint { index, point: [p.x, p.y, p.z], radius_m: r[index] }
         })?;
         let chosen = candidates.sample(&self.config);
@@ -345,13 +365,30 @@ impl Perceiver {
         Ok(LabelImage { width, height, labels })
     }
 
+    fn limits(&self) -> DeformationLimits {
+        DeformationLimits { threshold: self.threshold(), deepest: self.deepest() }
+    }
+
     fn threshold(&self) -> f32 {
         self.config.deformation_threshold_m as f32
     }
 
+    /// The largest deformation δ a reading may show.
+    fn deepest(&self) -> f32 {
+        (self.calibration.max_indentation_m() + DEPTH_TOLERANCE_M) as f32
+    }
+
     fn bad_depth(&self, depth: &RadialDepth, index: usize) -> PerceptionError {
-        let width = depth.width() as usize;
-        PerceptionError::BadDepth { u: (index % width) as u32, v: (index / width) as u32, value: depth.r_m()[index] }
+        let (u, v) = ((index % depth.width() as usize) as u32, (index / depth.width() as usize) as u32);
+        let (value, r0) = (depth.r_m()[index], self.reference.r_m()[index]);
+        if value >= 0.0 && value.is_finite() && r0 - value > self.deepest() {
+            return PerceptionError::DeeperThanGel {
+                at: format!("the reading at pixel ({u}, {v})"),
+                radius_m: value,
+                min_radius_m: r0 - self.deepest(),
+            };
+        }
+        PerceptionError::BadDepth { u, v, value }
     }
 
     /// The pixel a fingertip-frame point projects to (NaN outside the image circle) and r₀ there.
@@ -432,17 +469,17 @@ struct Candidates {
 
 impl Candidates {
     /// Classifies every point: deformed when r₀ − r > threshold, undeformed when ≤, neither when
-    /// either is NaN. `Err(index)` for a negative r, or an infinite one where r₀ is known (the
-    /// check rides on δ: δ < −1 m is no gel).
-    fn scan(r: &[f32], r0: &[f32], threshold: f32) -> Result<Self, usize> {
-        Self::scan_words(r, |w, rs| classify_word(rs, &r0[w * 64..(w * 64 + 64).min(r0.len())], threshold))
+    /// either is NaN. `Err(index)` for a negative r, an infinite one where r₀ is known (the check
+    /// rides on δ: δ < −1 m is no gel), or one deeper than `limits.deepest`.
+    fn scan(r: &[f32], r0: &[f32], limits: DeformationLimits) -> Result<Self, usize> {
+        Self::scan_words(r, |w, rs| classify_word(rs, &r0[w * 64..(w * 64 + 64).min(r0.len())], limits))
     }
 
     /// [`Self::scan`] against a reference that is `r0` at the pixels whose bit is set in `known`
     /// and has no reading elsewhere: the same classification from a pass over `r` alone.
-    fn scan_uniform(r: &[f32], r0: f32, known: &[u64], threshold: f32) -> Result<Self, usize> {
+    fn scan_uniform(r: &[f32], r0: f32, known: &[u64], limits: DeformationLimits) -> Result<Self, usize> {
         Self::scan_words(r, |w, rs| {
-            let [deformed, undeformed, bad] = classify_word_uniform(rs, r0, threshold);
+            let [deformed, undeformed, bad] = classify_word_uniform(rs, r0, limits);
             [deformed & known[w], undeformed & known[w], bad & known[w]]
         })
     }
@@ -589,43 +626,54 @@ fn merge_sorted(a: &[u32], b: &[u32]) -> Vec<u32> {
     out
 }
 
+/// The deformations δ a scan tells apart: deformed beyond `threshold`, impossible beyond
+/// `deepest`, metres.
+#[derive(Debug, Clone, Copy)]
+struct DeformationLimits {
+    threshold: f32,
+    deepest: f32,
+}
+
 /// Bit masks of the deformed (δ > threshold), undeformed (δ ≤ threshold) and impossible
-/// (δ < −1 m: an infinite r) points among up to 64; a NaN in r or r₀ is in none of them.
-fn classify_word(r: &[f32], r0: &[f32], threshold: f32) -> [u64; 3] {
+/// (δ < −1 m: an infinite r; δ > deepest) points among up to 64; a NaN in r or r₀ is in none of
+/// them.
+fn classify_word(r: &[f32], r0: &[f32], limits: DeformationLimits) -> [u64; 3] {
     if let (Ok(r), Ok(r0)) = (<&[f32; 64]>::try_from(r), <&[f32; 64]>::try_from(r0)) {
-        return classify_full_word(r, &wide::bytemuck::cast(*r0), threshold);
+        return classify_full_word(r, &wide::bytemuck::cast(*r0), limits);
     }
     let mut padded = ([f32::NAN; 64], [f32::NAN; 64]);
     padded.0[..r.len()].copy_from_slice(r);
     padded.1[..r0.len()].copy_from_slice(r0);
-    classify_full_word(&padded.0, &wide::bytemuck::cast(padded.1), threshold)
+    classify_full_word(&padded.0, &wide::bytemuck::cast(padded.1), limits)
 }
 
 /// [`classify_word`] against the same reference radius `r0` for every point.
-fn classify_word_uniform(r: &[f32], r0: f32, threshold: f32) -> [u64; 3] {
+fn classify_word_uniform(r: &[f32], r0: f32, limits: DeformationLimits) -> [u64; 3] {
     let r0 = [f32x8::splat(r0); 8];
     if let Ok(r) = <&[f32; 64]>::try_from(r) {
-        return classify_full_word(r, &r0, threshold);
+        return classify_full_word(r, &r0, limits);
     }
     let mut padded = [f32::NAN; 64];
     padded[..r.len()].copy_from_slice(r);
-    classify_full_word(&padded, &r0, threshold)
+    classify_full_word(&padded, &r0, limits)
 }
 
-/// Eight lanes at a time: δ = r₀ − r in f32 and three ordered comparisons (false for NaN),
-/// exactly the scalar `δ > t`, `δ ≤ t` and `δ < −1`. Each comparison's lane masks (all ones or
-/// zero) are narrowed, 16 lanes to 16 bytes, to one 16-bit movemask.
+/// Eight lanes at a time: δ = r₀ − r in f32 and ordered comparisons (false for NaN), exactly
+/// the scalar `δ > t`, `δ ≤ t` and `δ < −1 || δ > deepest`. Each comparison's lane masks (all
+/// ones or zero) are narrowed, 16 lanes to 16 bytes, to one 16-bit movemask.
 #[inline(always)]
-fn classify_full_word(r: &[f32; 64], r0: &[f32x8; 8], threshold: f32) -> [u64; 3] {
+fn classify_full_word(r: &[f32; 64], r0: &[f32x8; 8], limits: DeformationLimits) -> [u64; 3] {
     let r: [f32x8; 8] = wide::bytemuck::cast(*r);
-    let (threshold, minus_one_m) = (f32x8::splat(threshold), f32x8::splat(-1.0));
+    let (threshold, minus_one_m) = (f32x8::splat(limits.threshold), f32x8::splat(-1.0));
+    let deepest = f32x8::splat(limits.deepest);
+    let impossible = |d: f32x8| d.simd_lt(minus_one_m) | d.simd_gt(deepest);
     let mut masks = [0u64; 3];
     for k in 0..4 {
         let (a, b) = (r0[2 * k] - r[2 * k], r0[2 * k + 1] - r[2 * k + 1]);
         let shift = 16 * k;
         masks[0] |= u64::from(bits_of(a.simd_gt(threshold), b.simd_gt(threshold))) << shift;
         masks[1] |= u64::from(bits_of(a.simd_le(threshold), b.simd_le(threshold))) << shift;
-        masks[2] |= u64::from(bits_of(a.simd_lt(minus_one_m), b.simd_lt(minus_one_m))) << shift;
+        masks[2] |= u64::from(bits_of(impossible(a), impossible(b))) << shift;
     }
     masks
 }

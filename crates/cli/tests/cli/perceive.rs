@@ -108,6 +108,10 @@ fn bad_inputs_are_clear_errors() {
     let small = dir.path().join("small.png");
     sensor::write_depth_png_um(&small, &RadialDepth::new(320, 320, vec![0.0155; 320 * 320]).unwrap()).unwrap();
     assert_fails_naming(&["perceive", "--depth", path_str(&small)], &["small.png", "320×320", "640×640"]);
+    // A deformation image (δ = 2 mm everywhere) written where a radial depth belongs.
+    let delta = dir.path().join("delta.png");
+    sensor::write_depth_png_um(&delta, &RadialDepth::new(640, 640, vec![0.002; 640 * 640]).unwrap()).unwrap();
+    assert_fails_naming(&["perceive", "--depth", path_str(&delta)], &["delta.png", "closer than the gel", "δ"]);
     let empty = dir.path().join("empty.npy");
     std::fs::write(&empty, b"").unwrap();
     assert_fails_naming(&["perceive", "--cloud", path_str(&empty)], &["empty.npy", "no points"]);

@@ -176,7 +176,7 @@ fn sample_sizes_follow_the_fractions() {
     // 10 000 undeformed and 1000 deformed points, no truncation: about 400 undeformed kept.
     let r0 = vec![0.0155f32; 11_000];
     let r: Vec<f32> = (0..11_000).map(|i| if i % 11 == 0 { 0.011 } else { 0.0155 }).collect();
-    let candidates = Candidates::scan(&r, &r0, 0.003).unwrap();
+    let candidates = Candidates::scan(&r, &r0, DeformationLimits { threshold: 0.003, deepest: 0.013 }).unwrap();
     assert_eq!(candidates.deformed.len(), 1000);
     let chosen = candidates.sample(&PerceptionConfig { max_points: 100_000, ..Default::default() });
     assert!(chosen.windows(2).all(|w| w[0] < w[1]), "ascending, distinct");
@@ -201,6 +201,21 @@ fn bad_input_is_a_clear_error() {
     depth.r_m_mut()[640 * 300 + 310] = f32::INFINITY;
     let err = perceive(&depth, &c, &config).unwrap_err();
     assert!(err.to_string().contains("pixel (310, 300)"), "{err}");
+    // A deformation image (δ, a few millimetres) read as radial depth: deeper than the gel goes.
+    let mut delta = c.reference_depth();
+    delta.r_m_mut().iter_mut().filter(|r| r.is_finite()).for_each(|r| *r = 0.002);
+    let err = perceive(&delta, &c, &config).unwrap_err();
+    assert!(matches!(err, PerceptionError::DeeperThanGel { .. }), "{err}");
+    assert!(err.to_string().contains("closer than the gel can be pressed") && err.to_string().contains("δ"), "{err}");
+    // 12 mm in, the calibration's largest indentation, is a reading; 13.5 mm is not.
+    let mut deep = c.reference_depth();
+    deep.r_m_mut()[640 * 320 + 320] = 0.0155 - 0.012;
+    assert!(perceive(&deep, &c, &config).is_ok());
+    deep.r_m_mut()[640 * 320 + 320] = 0.0155 - 0.0135;
+    assert!(perceive(&deep, &c, &config).unwrap_err().to_string().contains("pixel (320, 320)"));
+    let too_deep = PointCloud::new(vec![Point3::new(0.0, 0.0, 0.011), Point3::new(0.0, 0.0, 0.001)]);
+    let err = perceive_cloud(&too_deep, &c, &config).unwrap_err().to_string();
+    assert!(err.contains("point 1") && err.contains("closer than the gel"), "{err}");
     let nan_cloud = PointCloud::new(vec![Point3::new(0.0, 0.0, 0.01), Point3::new(f32::NAN, 0.0, 0.0)]);
     let err = perceive_cloud(&nan_cloud, &c, &config).unwrap_err();
     assert!(err.to_string().contains("point 1"), "{err}");
@@ -276,13 +291,14 @@ fn bit_packing_matches_the_naive_loop() {
             }
         })
         .collect();
-    let c = Candidates::scan(&r, &r0, 0.003).unwrap();
+    let limits = DeformationLimits { threshold: 0.003, deepest: 0.013 };
+    let c = Candidates::scan(&r, &r0, limits).unwrap();
     let expected: Vec<u32> = (0..150).filter(|&i| r[i as usize] < 0.012).collect();
     assert_eq!(c.deformed, expected);
     assert_eq!(c.undeformed_count, (0..150).filter(|&i| (r[i] - 0.015).abs() < 1e-9).count());
     let mut bad = r.clone();
     bad[77] = -0.001;
-    assert_eq!(Candidates::scan(&bad, &r0, 0.003).err(), Some(77));
+    assert_eq!(Candidates::scan(&bad, &r0, limits).err(), Some(77));
 }
 
 #[test]
@@ -307,15 +323,22 @@ fn the_vector_scan_equals_the_scalar_rule() {
     let deformed: Vec<u32> = (0..1000).filter(|&i| r0 - r[i as usize] > threshold).collect();
     let undeformed = r.iter().filter(|&&ri| r0 - ri <= threshold).count();
     let known = vec![u64::MAX; r.len().div_ceil(64)];
-    for c in [Candidates::scan(&r, &vec![r0; r.len()], threshold), Candidates::scan_uniform(&r, r0, &known, threshold)]
-    {
+    let limits = DeformationLimits { threshold, deepest: 1.0 };
+    let scans = |r: &[f32], limits| {
+        [Candidates::scan(r, &vec![r0; r.len()], limits), Candidates::scan_uniform(r, r0, &known, limits)]
+    };
+    for c in scans(&r, limits) {
         let c = c.unwrap();
         assert_eq!(c.deformed, deformed);
         assert_eq!(c.undeformed_count, undeformed);
     }
+    // The deepest δ allowed, at a tie and one ulp either side: only beyond it is an error.
+    let deepest = r0 - tie;
+    let beyond = (0..1000).find(|&i| r0 - r[i] > deepest);
+    assert!(beyond.is_some());
+    assert_eq!(scans(&r, DeformationLimits { threshold, deepest }).map(|c| c.err()), [beyond, beyond]);
     r[500] = f32::INFINITY;
-    assert_eq!(Candidates::scan(&r, &vec![r0; r.len()], threshold).err(), Some(500));
-    assert_eq!(Candidates::scan_uniform(&r, r0, &known, threshold).err(), Some(500));
+    assert_eq!(scans(&r, limits).map(|c| c.err()), [Some(500), Some(500)]);
 }
 
 #[test]
