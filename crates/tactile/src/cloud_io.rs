@@ -52,6 +52,8 @@ pub enum CloudIoError {
     OutOfRange { path: PathBuf, index: usize, point: [f64; 3] },
     #[error("{path}: unknown point-cloud extension (expected .npy or .ply)")]
     UnknownExtension { path: PathBuf },
+    #[error("{path}: {points} points but {colours} colours; a coloured cloud needs one colour per point")]
+    ColourCount { path: PathBuf, points: usize, colours: usize },
 }
 
 fn io_error(path: &Path) -> impl FnOnce(std::io::Error) -> CloudIoError + '_ {
@@ -79,13 +81,13 @@ pub fn read_npy_cloud(path: &Path, unit: LengthUnit) -> Result<PointCloud, Cloud
     if shape.len() != 2 || shape[1] != 3 {
         return Err(npy_error(format!("shape {shape:?}, expected (N, 3)")));
     }
-    if let npyz::DType::Plain(t) = npy.dtype() {
+    if let (npyz::DType::Plain(t), Some(offset)) = (npy.dtype(), npy_data_offset(&bytes)) {
         let claimed = shape[0].saturating_mul(3).saturating_mul(t.size_field());
-        if claimed > bytes.len() as u64 {
+        let held = bytes.len().saturating_sub(offset) as u64;
+        if claimed != held {
             return Err(npy_error(format!(
-                "the header claims {} rows ({claimed} bytes of data), but the file holds {} bytes",
+                "the header claims {} rows ({claimed} bytes of data), but the file holds {held} bytes of data",
                 shape[0],
-                bytes.len()
             )));
         }
     }
@@ -106,6 +108,18 @@ pub fn read_npy_cloud(path: &Path, unit: LengthUnit) -> Result<PointCloud, Cloud
     };
     let rows = (0..n).map(|i| [coord(i, 0), coord(i, 1), coord(i, 2)]);
     to_cloud(path, rows, unit)
+}
+
+/// Where a `.npy` file's data starts: magic (6 bytes), version (2), header length (2 bytes in
+/// version 1, 4 in versions 2 and 3, little-endian), header (NumPy's NEP 1 format). npyz reads
+/// the data without saying where it ends, so this is what tells bytes after it from the data.
+fn npy_data_offset(bytes: &[u8]) -> Option<usize> {
+    let field = |range: std::ops::Range<usize>| bytes.get(range);
+    match bytes.get(6)? {
+        1 => Some(10 + usize::from(u16::from_le_bytes(field(8..10)?.try_into().ok()?))),
+        2 | 3 => Some(12 + u32::from_le_bytes(field(8..12)?.try_into().ok()?) as usize),
+        _ => None,
+    }
 }
 
 fn to_cloud(path: &Path, rows: impl Iterator<Item = [f64; 3]>, unit: LengthUnit) -> Result<PointCloud, CloudIoError> {
@@ -213,7 +227,10 @@ pub fn write_npy_cloud(path: &Path, points: &[Point3<f32>]) -> Result<(), CloudI
 
 /// Writes a binary PLY of points (metres, `float`) with one `red`/`green`/`blue` colour each.
 pub fn write_coloured_ply(path: &Path, points: &[Point3<f32>], colours: &[[u8; 3]]) -> Result<(), CloudIoError> {
-    assert_eq!(points.len(), colours.len(), "one colour per point");
+    if points.len() != colours.len() {
+        let (points, colours) = (points.len(), colours.len());
+        return Err(CloudIoError::ColourCount { path: path.to_path_buf(), points, colours });
+    }
     let mut ply = Ply::<DefaultElement>::new();
     ply.header.encoding = Encoding::BinaryLittleEndian;
     let mut vertex = ElementDef::new("vertex".to_string());
@@ -309,6 +326,13 @@ mod tests {
         std::fs::write(&lying, lying_bytes).unwrap();
         let err = read_cloud(&lying, LengthUnit::Metres).unwrap_err().to_string();
         assert!(err.contains("lying.npy") && err.contains("claims 900000000000 rows"), "{err}");
+        let trailing = dir.path().join("trailing.npy");
+        std::fs::write(&trailing, [two.as_slice(), &[0u8; 5]].concat()).unwrap();
+        let err = read_cloud(&trailing, LengthUnit::Metres).unwrap_err().to_string();
+        assert!(
+            err.contains("trailing.npy") && err.contains("claims 2 rows (24 bytes") && err.contains("29 bytes"),
+            "{err}"
+        );
         assert!(matches!(
             read_cloud(Path::new("a.xyz"), LengthUnit::Metres),
             Err(CloudIoError::UnknownExtension { .. })
@@ -321,6 +345,10 @@ mod tests {
         let path = dir.path().join("cloud.ply");
         write_coloured_ply(&path, &sample(), &[[255, 0, 0]; 3]).unwrap();
         assert_eq!(read_cloud(&path, LengthUnit::Metres).unwrap().points_m, sample());
+        let uneven = dir.path().join("uneven.ply");
+        let err = write_coloured_ply(&uneven, &sample(), &[[255, 0, 0]; 2]).unwrap_err().to_string();
+        assert!(err.contains("uneven.ply") && err.contains("3 points but 2 colours"), "{err}");
+        assert!(!uneven.exists());
         let ascii = dir.path().join("ascii.ply");
         std::fs::write(
             &ascii,

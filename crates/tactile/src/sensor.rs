@@ -262,8 +262,14 @@ impl TryFrom<CalibrationFile> for Calibration {
             ));
         }
         let edge_px = image.circle_radius_px;
-        if !(edge_px.is_finite() && edge_px > 1.0) {
-            return Err(problem("image.circle_radius_px", format!("{edge_px}, expected a radius > 1 px")));
+        // The circle may run past the image's sides (a cropped view), but one wider than the
+        // image's diagonal leaves the edge nowhere near a pixel: a diameter, or another unit.
+        let diagonal_px = (image.width_px as f64).hypot(image.height_px as f64);
+        if !(edge_px.is_finite() && edge_px > 1.0 && edge_px <= diagonal_px) {
+            return Err(problem(
+                "image.circle_radius_px",
+                format!("{edge_px}, expected a radius > 1 px and at most the image's diagonal, {diagonal_px:.0} px"),
+            ));
         }
         let polar_map = polar_map_from_file(&file.projection, edge_px)?;
         let gel = &file.gel;

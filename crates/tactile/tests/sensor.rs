@@ -37,6 +37,11 @@ fn bad_calibrations_name_file_and_field() {
             DEFAULT.replace("circle_radius_px = 310.0", "circle_radius_px = -3.0"),
             "image.circle_radius_px",
         ),
+        (
+            "huge.toml",
+            DEFAULT.replace("circle_radius_px = 310.0", "circle_radius_px = 310000.0"),
+            "at most the image's diagonal, 905 px",
+        ),
         ("range.toml", DEFAULT.replace("min_mm = 12.23", "min_mm = 15.9"), "depth_encoding.min_mm"),
         ("typo.toml", DEFAULT.replace("radius_mm = 15.5", "radius_mm = 15.5\nradius_m = 0.0155"), "radius_m"),
         ("model.toml", DEFAULT.replace("model = \"equidistant\"", "model = \"fisheye\""), "fisheye"),
