@@ -250,8 +250,24 @@ impl From<Timing> for StepTiming {
     }
 }
 
+/// The most threads a benchmark pool may have. Each one is a spawned OS thread with its own
+/// stack; far beyond the cores, a pool measures the scheduler, and 100 000 of them took minutes
+/// to start before the first timed call.
+const MAX_THREADS: usize = 1024;
+
+fn check_threads(threads: usize) -> anyhow::Result<()> {
+    anyhow::ensure!(
+        (1..=MAX_THREADS).contains(&threads),
+        "--threads must be in 1..={MAX_THREADS} (this machine has {} logical CPUs), got {threads}",
+        std::thread::available_parallelism().map_or(1, |n| n.get())
+    );
+    Ok(())
+}
+
 fn world(run: &WorldRun, pile: pinch_sim::world::PileSpec, json: bool) -> anyhow::Result<()> {
-    anyhow::ensure!(run.threads != Some(0), "--threads must be at least 1");
+    if let Some(threads) = run.threads {
+        check_threads(threads)?;
+    }
     anyhow::ensure!(run.attempts > 0, "--attempts must be at least 1");
     anyhow::ensure!(run.steps > 0, "--steps must be at least 1");
     let mut pool = rayon::ThreadPoolBuilder::new();
@@ -335,7 +351,7 @@ struct ClassifierReport {
 }
 
 fn classifier(run: &ClassifierRun, json: bool) -> anyhow::Result<()> {
-    anyhow::ensure!(run.threads > 0, "--threads must be at least 1");
+    check_threads(run.threads)?;
     anyhow::ensure!(run.iterations > 0 && run.train_steps > 0, "--iterations and --train-steps must be at least 1");
     // The stem, the max-pool and three stride-2 stages divide the side by 32.
     anyhow::ensure!(

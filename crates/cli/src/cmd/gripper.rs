@@ -22,6 +22,10 @@ enum GripperCommand {
         /// Joint angles in radians: right finger joints 1–4, then left finger joints 1–4.
         #[arg(long, value_delimiter = ',', allow_negative_numbers = true)]
         q: Vec<f64>,
+        /// Compute the poses for angles beyond the URDF's joint limits too (refused by default:
+        /// such a value is most often degrees typed for radians).
+        #[arg(long)]
+        ignore_limits: bool,
         #[arg(long)]
         json: bool,
     },
@@ -40,9 +44,28 @@ enum GripperCommand {
 pub fn run(args: Args) -> anyhow::Result<()> {
     let gripper = load_gripper(args.urdf.as_ref())?;
     match args.command {
-        GripperCommand::Fk { q, json } => fk(&gripper, &q, json),
+        GripperCommand::Fk { q, ignore_limits, json } => {
+            if !ignore_limits {
+                check_limits(&gripper, &q)?;
+            }
+            fk(&gripper, &q, json)
+        }
         GripperCommand::Workspace { out, samples, seed } => workspace(&gripper, &out, samples, seed),
     }
+}
+
+/// Refuses a joint value outside its URDF limits, naming the joint (pinch's joint order).
+fn check_limits(gripper: &pinch_kinematics::GripperModel, q: &[f64]) -> anyhow::Result<()> {
+    for (i, (&value, &(lower, upper))) in q.iter().zip(gripper.limits()).enumerate() {
+        let (finger, joint) = if i < 4 { ("right", i + 1) } else { ("left", i - 3) };
+        anyhow::ensure!(
+            (lower..=upper).contains(&value),
+            "--q: {finger} finger joint {joint} (value {} of 8) is {value} rad, outside its limits \
+             [{lower}, {upper}] rad (angles are in radians; --ignore-limits computes the poses anyway)",
+            i + 1
+        );
+    }
+    Ok(())
 }
 
 fn fk(gripper: &pinch_kinematics::GripperModel, q: &[f64], json: bool) -> anyhow::Result<()> {

@@ -192,6 +192,12 @@ fn inhand(args: InhandArgs) -> anyhow::Result<()> {
         anyhow::ensure!(!dir.exists(), "--dataset {}: already exists; write into a new folder", dir.display());
     }
     let calibration = super::calibration_or_default(args.calibration.as_deref(), "--calibration")?;
+    let gel_radius_mm = calibration.radius_m() * 1e3;
+    anyhow::ensure!(
+        args.max_offset_mm <= gel_radius_mm,
+        "--max-offset-mm: {} mm would start the object beyond the fingertips (gel radius {gel_radius_mm:.1} mm)",
+        args.max_offset_mm
+    );
     let world_config = world_config(
         args.world.as_deref(),
         args.seed,

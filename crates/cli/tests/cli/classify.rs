@@ -146,6 +146,8 @@ fn bench_classifier_times_the_network_on_the_asked_threads() {
 
     let bad = pinch(&["bench", "classifier", "--input-px", "16"]);
     assert!(!bad.status.success() && text(&bad.stderr).contains("--input-px"), "{}", text(&bad.stderr));
-    let bad = pinch(&["bench", "classifier", "--threads", "0"]);
-    assert!(!bad.status.success() && text(&bad.stderr).contains("--threads"), "{}", text(&bad.stderr));
+    for threads in ["0", "100000"] {
+        let bad = pinch(&["bench", "classifier", "--threads", threads]);
+        assert!(!bad.status.success() && text(&bad.stderr).contains("1..=1024"), "{}", text(&bad.stderr));
+    }
 }

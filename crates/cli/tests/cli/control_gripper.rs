@@ -50,6 +50,15 @@ fn gripper_fk_rejects_a_wrong_length_and_a_bad_urdf() {
 }
 
 #[test]
+fn gripper_fk_refuses_angles_beyond_the_joint_limits_unless_told_to_ignore_them() {
+    // Joint 2 of the left finger is limited to [-1.75, 0] rad; 45 reads like degrees.
+    let q = "0.1,-1.1,-0.4,0.2,0.1,45,-0.4,0.2";
+    assert_fails_naming(&["gripper", "fk", "--q", q], &["left finger joint 2", "[-1.75, 0]", "radians"]);
+    let out = pinch(&["gripper", "fk", "--q", q, "--ignore-limits", "--json"]);
+    assert!(out.status.success(), "{}", stderr(&out));
+}
+
+#[test]
 fn gripper_workspace_writes_a_png() {
     let dir = tempfile::tempdir().unwrap();
     let png = dir.path().join("ws.png");

@@ -138,6 +138,7 @@ fn inhand_trials_report_a_tally_per_label_and_refuse_bad_input() {
     let err = |args: &[&str]| stderr(&pinch(args));
     assert!(err(&["sim", "inhand", "--labels", "3,42"]).contains("--labels"));
     assert!(err(&["sim", "inhand", "--max-offset-mm=-1"]).contains("--max-offset-mm"));
+    assert!(err(&["sim", "inhand", "--max-offset-mm", "1000"]).contains("gel radius 15.5 mm"));
     assert!(err(&["sim", "inhand", "--dataset", data_arg]).contains("already exists"));
     std::fs::write(&config, "view_edge_rad = 3.0\n").unwrap();
     assert!(err(&["sim", "inhand", "--config", config.to_str().unwrap()]).contains("view_edge_rad"));
@@ -221,6 +222,7 @@ fn bench_world_times_attempts_and_steps_on_the_asked_threads() {
     assert!(median > 0.0 && step["p95_us"].as_f64().unwrap() >= median, "{report}");
 
     assert_fails_naming(&["bench", "world", "--threads", "0"], &["--threads"]);
+    assert_fails_naming(&["bench", "world", "--threads", "100000"], &["--threads", "1..=1024"]);
     assert_fails_naming(&["bench", "world", "--attempts", "0"], &["--attempts"]);
     assert_fails_naming(&["bench", "world", "--objects", "3:2,42:1"], &["--objects", "42"]);
 }

@@ -129,8 +129,15 @@ pub fn run_inhand_trials<E: From<WorldError>>(
     if labels.is_empty() {
         return Err(WorldError::Config("in-hand trials need at least one object label".into()).into());
     }
-    if !(config.max_offset_m.is_finite() && config.max_offset_m >= 0.0) {
-        return Err(WorldError::Config(format!("max_offset_m must be ≥ 0, got {}", config.max_offset_m)).into());
+    // Farther off than a gel's radius, the object starts outside both fingertips, and every
+    // trial would end "not sensed" without saying why.
+    let gel_radius_m = world.calibration().radius_m();
+    if !(config.max_offset_m.is_finite() && (0.0..=gel_radius_m).contains(&config.max_offset_m)) {
+        return Err(WorldError::Config(format!(
+            "max_offset_m must be in [0, {gel_radius_m}] m (the gel radius), got {}",
+            config.max_offset_m
+        ))
+        .into());
     }
     let tools = AttemptTools::new(world, &config.attempt)?;
     let mut flange = world.home_flange();
