@@ -42,6 +42,27 @@ impl Default for RollingParams {
     }
 }
 
+impl RollingParams {
+    /// Refuses a radius that is not positive, or a threshold or noise that is negative (each
+    /// finite).
+    pub fn validate(&self) -> Result<(), ControlError> {
+        check(self.gel_radius_m.is_finite() && self.gel_radius_m > 0.0, "gel_radius_m", self.gel_radius_m, "> 0")?;
+        let threshold = self.detection_threshold_m;
+        check(threshold.is_finite() && threshold >= 0.0, "detection_threshold_m", threshold, "≥ 0")?;
+        check(self.noise_m.is_finite() && self.noise_m >= 0.0, "noise_m", self.noise_m, "≥ 0")
+    }
+}
+
+fn check(ok: bool, field: &str, value: f64, expected: &str) -> Result<(), ControlError> {
+    if ok {
+        return Ok(());
+    }
+    Err(ControlError::Config {
+        origin: "rolling-contact model".into(),
+        detail: format!("`{field}` is {value}, expected a finite value {expected}"),
+    })
+}
+
 /// The gripper, a pinched sphere and the right sensor.
 #[derive(Debug, Clone)]
 pub struct RollingContactModel {
@@ -63,7 +84,12 @@ impl RollingContactModel {
         object_radius_m: f64,
         params: RollingParams,
         seed: u64,
-    ) -> Result<Self, KinematicsError> {
+    ) -> Result<Self, ControlError> {
+        params.validate()?;
+        check(object_radius_m.is_finite() && object_radius_m > 0.0, "object_radius_m", object_radius_m, "> 0")?;
+        if let Some(&c) = centre_g.iter().find(|c| !c.is_finite()) {
+            return Err(ControlError::NonFinite { what: "object centre", value: c });
+        }
         let tips = gripper.fk(&q)?;
         let mut model =
             Self { gripper, q, tips, centre_g, object_radius_m, params, rng: ChaCha8Rng::seed_from_u64(seed) };
@@ -187,6 +213,26 @@ impl Default for RollingTrialConfig {
     }
 }
 
+impl RollingTrialConfig {
+    /// Refuses ranges that are empty or not finite, and an offset cone outside (0°, 90°).
+    pub fn validate(&self) -> Result<(), ControlError> {
+        self.params.validate()?;
+        let (d0, d1) = self.initial_deformation_m;
+        check(d0.is_finite() && d1.is_finite() && 0.0 <= d0 && d0 < d1, "initial_deformation_m.1", d1, "above .0 ≥ 0")?;
+        let (r0, r1) = self.object_radius_m;
+        check(r0.is_finite() && r1.is_finite() && 0.0 < r0 && r0 <= r1, "object_radius_m.1", r1, "≥ .0 > 0")?;
+        let offset = self.max_offset_rad;
+        check(offset > 0.0 && offset < std::f64::consts::FRAC_PI_2, "max_offset_rad", offset, "in (0, π/2)")?;
+        for &a in &self.joint_perturbation_rad {
+            check(a.is_finite() && a >= 0.0, "joint_perturbation_rad", a, "≥ 0")?;
+        }
+        Ok(())
+    }
+}
+
+/// Draws of a trial's start before the object radius range is declared out of reach.
+const MAX_START_DRAWS: usize = 100_000;
+
 /// The outcome of a batch of trials.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct SimulationReport {
@@ -214,9 +260,9 @@ fn random_start(
     gripper: &GripperModel,
     cfg: &RollingTrialConfig,
     rng: &mut ChaCha8Rng,
-) -> Result<(GripperJoints, Point3<f64>, f64), KinematicsError> {
+) -> Result<(GripperJoints, Point3<f64>, f64), ControlError> {
     let r = cfg.params.gel_radius_m;
-    loop {
+    for _ in 0..MAX_START_DRAWS {
         let separation = rng.random_range(1.55 * r..1.8 * r);
         let mut q = gripper.facing_posture(separation)?;
         for (i, limit) in gripper.finger_limits(pinch_kinematics::Side::Right).iter().enumerate() {
@@ -238,6 +284,13 @@ fn random_start(
             return Ok((q, centre, radius));
         }
     }
+    let (lo, hi) = cfg.object_radius_m;
+    Err(ControlError::Config {
+        origin: "rolling trials".into(),
+        detail: format!(
+            "no start with an object radius in [{lo}, {hi}] m in {MAX_START_DRAWS} draws; widen object_radius_m or initial_deformation_m"
+        ),
+    })
 }
 
 /// The grasp counts as established once the indentation is this close to C_y; deformation
@@ -296,6 +349,7 @@ pub fn simulate_trials(
     controller: &InHandController,
     cfg: &RollingTrialConfig,
 ) -> Result<SimulationReport, ControlError> {
+    cfg.validate()?;
     let mut rng = ChaCha8Rng::seed_from_u64(cfg.seed);
     let mut steps = Vec::new();
     let mut thetas = Vec::new();
@@ -409,5 +463,24 @@ mod tests {
         // A 0.1 mm object pinched 26 mm apart indents each gel 2.6 mm: below perception's 3 mm.
         let (controller, mut barely) = pinched(Vector3::zeros(), 0.0001);
         assert!(matches!(controller.run(&mut barely), Err(ControlError::ObjectLost)));
+    }
+
+    #[test]
+    fn bad_model_parameters_and_trial_ranges_are_errors_not_panics() {
+        let gripper = GripperModel::pinch().unwrap();
+        let q = gripper.facing_posture(0.026).unwrap();
+        let noisy = RollingParams { noise_m: -1.0, ..RollingParams::default() };
+        let err = RollingContactModel::new(gripper.clone(), q, Point3::origin(), 0.005, noisy, 0).unwrap_err();
+        assert!(err.to_string().contains("noise_m"), "{err}");
+        let err = RollingContactModel::new(gripper.clone(), q, Point3::origin(), f64::NAN, RollingParams::default(), 0)
+            .unwrap_err();
+        assert!(err.to_string().contains("object_radius_m"), "{err}");
+        let controller = InHandController::new(InHandConfig::default(), gripper).unwrap();
+        let trials = |cfg: RollingTrialConfig| simulate_trials(&controller, &cfg).unwrap_err().to_string();
+        let empty = RollingTrialConfig { trials: 1, initial_deformation_m: (0.005, 0.005), ..Default::default() };
+        assert!(trials(empty).contains("initial_deformation_m"));
+        // A radius range no start reaches used to loop for ever.
+        let unreachable = RollingTrialConfig { trials: 1, object_radius_m: (1.0, 2.0), ..Default::default() };
+        assert!(trials(unreachable).contains("no start with an object radius in [1, 2] m"));
     }
 }
