@@ -425,4 +425,14 @@ mod tests {
         let found = first_non_finite_parameter(&poisoned).expect("fc2 holds NaN");
         assert!(found.contains("fc2"), "{found}");
     }
+
+    #[test]
+    fn a_batch_norm_running_statistic_with_nan_is_found_too() {
+        // Running statistics are buffers, not trainable parameters, but burn's visitor sees them
+        // as floats, so the same check covers a file whose running variance is NaN.
+        let net = ClassifierNet::new(&NetConfig::default(), &Device::flex());
+        let poisoned = net.map(&mut Poison { target: "running_var", path: Vec::new() });
+        let found = first_non_finite_parameter(&poisoned).expect("a running variance holds NaN");
+        assert!(found.ends_with("running_var"), "{found}");
+    }
 }

@@ -102,7 +102,9 @@ pub struct ClusterInput<'a> {
 
 fn check(input: &ClusterInput<'_>, config: &CropConfig) -> Result<(), PreprocessError> {
     let (w, h) = (input.rgb.width(), input.rgb.height());
-    if input.deformation_m.len() != (w * h) as usize || (input.labels.width, input.labels.height) != (w, h) {
+    if input.deformation_m.len() as u64 != u64::from(w) * u64::from(h)
+        || (input.labels.width, input.labels.height) != (w, h)
+    {
         return Err(PreprocessError::SizeMismatch {
             rgb: (w, h),
             depth: input.deformation_m.len(),

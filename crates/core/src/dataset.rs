@@ -215,9 +215,10 @@ pub fn check_press_id(id: &str) -> Result<(), String> {
 pub fn counts_per_label(manifest: &Manifest) -> std::collections::BTreeMap<u8, (usize, usize)> {
     let mut counts = std::collections::BTreeMap::new();
     for p in &manifest.presses {
-        let entry = counts.entry(p.label).or_insert((0, 0));
+        let entry: &mut (usize, usize) = counts.entry(p.label).or_insert((0, 0));
+        // A manifest is user input: a frame count near usize::MAX must not overflow the sum.
+        entry.1 = entry.1.saturating_add(p.frames);
         entry.0 += 1;
-        entry.1 += p.frames;
     }
     counts
 }

@@ -213,8 +213,14 @@ impl Motor {
         let error = target - self.shaft_ticks;
         let braking_speed = (2.0 * a_max * error.abs()).sqrt();
         let desired = error.signum() * v_max.min(braking_speed);
-        let dv = (desired - self.velocity_ticks_s).clamp(-a_max * dt, a_max * dt);
-        self.velocity_ticks_s = if a_max.is_finite() { self.velocity_ticks_s + dv } else { desired };
+        // Profile Acceleration 0 means no limit; ∞ · 0 at dt = 0 (two reads within one clock
+        // tick) would be a NaN bound for `clamp`, which panics on it.
+        self.velocity_ticks_s = if a_max.is_finite() {
+            let dv_max = a_max * dt;
+            self.velocity_ticks_s + (desired - self.velocity_ticks_s).clamp(-dv_max, dv_max)
+        } else {
+            desired
+        };
         let step = self.velocity_ticks_s * dt;
         if step.abs() >= error.abs() || error == 0.0 {
             self.shaft_ticks = target;
@@ -962,6 +968,20 @@ mod tests {
         m.advance(t0 + Duration::from_secs(2), t0);
         assert_eq!(m.get(ct::PRESENT_POSITION), 3048);
         assert_eq!(m.get(ct::MOVING), 0);
+    }
+
+    #[test]
+    fn two_updates_at_one_instant_without_an_acceleration_limit_hold_the_shaft() {
+        let mut m = motor();
+        let t0 = Instant::now();
+        m.last_update = t0;
+        m.write(108, &0i32.to_le_bytes());
+        m.write(64, &[1]);
+        m.write(116, &3048i32.to_le_bytes());
+        m.advance(t0, t0);
+        assert_eq!(m.shaft_ticks, 2048.0);
+        m.advance(t0 + Duration::from_millis(100), t0);
+        assert!(m.shaft_ticks > 2048.0 && m.shaft_ticks.is_finite(), "{}", m.shaft_ticks);
     }
 
     #[test]
