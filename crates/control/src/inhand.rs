@@ -82,6 +82,11 @@ pub struct InHandConfig {
     /// Rolling at 7 mm and then easing the y row alone back to 5 mm before classifying gave
     /// 43.3 % on both seeds; seed 1, rolling at 7 mm again, lost 5 objects (8 misclassified), so
     /// the 7 mm run's zero losses came with its own, diverged pile rather than with the hold.
+    /// At 5 mm a screw held by its head leaves a dent that shows nothing of its length; at 8 mm
+    /// it does, so `pinch demo` holds at 8 mm with a classifier trained on such views
+    /// (`DEMO_HOLD_DEFORMATION_M`; models/README.md, "Stages 3 and 4"). This default stays 5 mm:
+    /// on the rolling-contact model 8 mm converges 498 of 500 starts with the deformation
+    /// within 2.26 mm of C_y, against 500 of 500 within 0.39 mm.
     pub target_deformation_m: f64,
     /// λ of the damped pseudo-inverse. Default 0.01 (rows are m/rad and rad/rad; the y row's
     /// singular value is ≈ 0.08 m in the grasp posture, so 0.01 only acts near singularities).

@@ -90,6 +90,14 @@ pub struct DemoConfig {
     pub control_lost_frames: usize,
 }
 
+/// C_y, the deformation the demo holds a grasped object at through in-hand control and the
+/// classification, metres: 8 mm, where the controller's general default is 5 mm. A #10-24 screw
+/// held by its head (as most grasps out of the pile hold it) dents the 15.5 mm gel along its
+/// shank only when pressed in deeper than the head's 2.3 mm step above the shank plus the gel's
+/// curvature away from it: at 5 mm the three lengths leave the same dent, at 8 mm they do not.
+/// The shipped classifier's last stage was trained on such views (models/README.md, stage 3).
+pub const DEMO_HOLD_DEFORMATION_M: f64 = 0.008;
+
 impl Default for DemoConfig {
     fn default() -> Self {
         Self {
@@ -97,7 +105,7 @@ impl Default for DemoConfig {
             grasp: GraspConfig::default(),
             closing: TactileClosing::default(),
             perception: PerceptionConfig::default(),
-            inhand: InHandConfig::default(),
+            inhand: InHandConfig { target_deformation_m: DEMO_HOLD_DEFORMATION_M, ..InHandConfig::default() },
             contact_stop_force_n: 8.0,
             sense_wait_s: 0.3,
             control_lost_frames: 1,
@@ -120,7 +128,12 @@ impl DemoConfig {
                 );
             }
         }
-        let config: Self = table.try_into().with_context(origin)?;
+        // The file is laid over the demo's defaults key by key, so a section that sets one key
+        // keeps the demo's values of the others (its type's own defaults can differ, as
+        // InHandConfig's C_y does from DEMO_HOLD_DEFORMATION_M).
+        let mut merged = toml::Table::try_from(Self::default()).context("serialising the demo's defaults")?;
+        overlay(&mut merged, table);
+        let config: Self = merged.try_into().with_context(origin)?;
         config.validate().map_err(|e| anyhow::anyhow!("{}: {e}", origin()))?;
         Ok(config)
     }
@@ -153,6 +166,18 @@ impl DemoConfig {
     fn digest(&self) -> String {
         let text = serde_json::to_string(self).expect("plain numbers serialise");
         format!("{:016x}", pinch_classify::checkpoint::fnv1a64(text.as_bytes()))
+    }
+}
+
+/// Sets every key of `top` in `base`, descending into the tables both have.
+fn overlay(base: &mut toml::Table, top: toml::Table) {
+    for (key, value) in top {
+        match (base.get_mut(&key), value) {
+            (Some(toml::Value::Table(below)), toml::Value::Table(above)) => overlay(below, above),
+            (_, value) => {
+                base.insert(key, value);
+            }
+        }
     }
 }
 
@@ -440,6 +465,17 @@ mod tests {
         assert_eq!(config, expected);
         assert_ne!(config.digest(), DemoConfig::default().digest());
         assert_eq!(load("").unwrap(), DemoConfig::default());
+    }
+
+    #[test]
+    fn a_section_that_sets_one_key_keeps_the_demos_other_values() {
+        let config = load("[inhand]\nmax_steps = 300\n").unwrap();
+        assert_eq!(config.inhand.max_steps, 300);
+        assert_eq!(config.inhand.target_deformation_m, DEMO_HOLD_DEFORMATION_M);
+        assert_ne!(DEMO_HOLD_DEFORMATION_M, InHandConfig::default().target_deformation_m);
+        assert_eq!(load("[inhand]\ntarget_deformation_m = 0.005\n").unwrap().inhand.target_deformation_m, 0.005);
+        let err = load("[inhand]\ntarget_deformaton_m = 0.005\n").unwrap_err();
+        assert!(format!("{err:#}").contains("target_deformaton_m"), "{err:#}");
     }
 
     #[test]
