@@ -54,13 +54,18 @@ impl RollingParams {
 }
 
 fn check(ok: bool, field: &str, value: f64, expected: &str) -> Result<(), ControlError> {
+    config_problem(ok, format!("`{field}` is {value}, expected a finite value {expected}"))
+}
+
+fn check_range(ok: bool, field: &str, (a, b): (f64, f64), expected: &str) -> Result<(), ControlError> {
+    config_problem(ok, format!("`{field}` is ({a}, {b}), expected a finite range (a, b) with {expected}"))
+}
+
+fn config_problem(ok: bool, detail: String) -> Result<(), ControlError> {
     if ok {
         return Ok(());
     }
-    Err(ControlError::Config {
-        origin: "rolling-contact model".into(),
-        detail: format!("`{field}` is {value}, expected a finite value {expected}"),
-    })
+    Err(ControlError::Config { origin: "rolling-contact model".into(), detail })
 }
 
 /// The gripper, a pinched sphere and the right sensor.
@@ -218,9 +223,19 @@ impl RollingTrialConfig {
     pub fn validate(&self) -> Result<(), ControlError> {
         self.params.validate()?;
         let (d0, d1) = self.initial_deformation_m;
-        check(d0.is_finite() && d1.is_finite() && 0.0 <= d0 && d0 < d1, "initial_deformation_m.1", d1, "above .0 ≥ 0")?;
+        check_range(
+            d0.is_finite() && d1.is_finite() && 0.0 <= d0 && d0 < d1,
+            "initial_deformation_m",
+            (d0, d1),
+            "0 ≤ a < b",
+        )?;
         let (r0, r1) = self.object_radius_m;
-        check(r0.is_finite() && r1.is_finite() && 0.0 < r0 && r0 <= r1, "object_radius_m.1", r1, "≥ .0 > 0")?;
+        check_range(
+            r0.is_finite() && r1.is_finite() && 0.0 < r0 && r0 <= r1,
+            "object_radius_m",
+            (r0, r1),
+            "0 < a ≤ b",
+        )?;
         let offset = self.max_offset_rad;
         check(offset > 0.0 && offset < std::f64::consts::FRAC_PI_2, "max_offset_rad", offset, "in (0, π/2)")?;
         for &a in &self.joint_perturbation_rad {

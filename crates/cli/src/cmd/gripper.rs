@@ -2,7 +2,7 @@
 
 use super::control::load_gripper;
 use anyhow::Context;
-use pinch_kinematics::{WorkspaceConfig, contact_workspace};
+use pinch_kinematics::{FINGER_DOF, WorkspaceConfig, contact_workspace};
 use pinch_viz::ColouredScatter;
 use std::path::PathBuf;
 
@@ -57,7 +57,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
 /// Refuses a joint value outside its URDF limits, naming the joint (pinch's joint order).
 fn check_limits(gripper: &pinch_kinematics::GripperModel, q: &[f64]) -> anyhow::Result<()> {
     for (i, (&value, &(lower, upper))) in q.iter().zip(gripper.limits()).enumerate() {
-        let (finger, joint) = if i < 4 { ("right", i + 1) } else { ("left", i - 3) };
+        let (finger, joint) = if i < FINGER_DOF { ("right", i + 1) } else { ("left", i + 1 - FINGER_DOF) };
         anyhow::ensure!(
             (lower..=upper).contains(&value),
             "--q: {finger} finger joint {joint} (value {} of 8) is {value} rad, outside its limits \
