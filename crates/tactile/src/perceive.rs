@@ -284,15 +284,12 @@ impl Perceiver {
         // and a point deeper than the gel's travel.
         let candidates = Candidates::scan(&r, &r0, self.limits()).map_err(|index| {
             let p = cloud.points_m[index];
-            if r0[index] - r[index] > self.deepest() {
-                let at = format!("point {index} of the cloud, {:?} m,", [p.x, p.y, p.z]);
-                return PerceptionError::DeeperThanGel {
-                    at,
-                    radius_m: r[index],
-                    min_radius_m: r0[index] - self.deepest(),
-                };
-            }
-            PerceptionError::FarPoint { index, point: [p.x, p.y, p.z], radius_m: r[index] }
+            let at = || format!("point {index} of the cloud, {:?} m,", [p.x, p.y, p.z]);
+            self.deeper_than_gel(at, r[index], r0[index]).unwrap_or(PerceptionError::FarPoint {
+                index,
+                point: [p.x, p.y, p.z],
+                radius_m: r[index],
+            })
         })?;
         let chosen = candidates.sample(&self.config);
         let input = SampledPoints {
@@ -380,15 +377,24 @@ impl Perceiver {
 
     fn bad_depth(&self, depth: &RadialDepth, index: usize) -> PerceptionError {
         let (u, v) = ((index % depth.width() as usize) as u32, (index / depth.width() as usize) as u32);
-        let (value, r0) = (depth.r_m()[index], self.reference.r_m()[index]);
-        if value >= 0.0 && value.is_finite() && r0 - value > self.deepest() {
-            return PerceptionError::DeeperThanGel {
-                at: format!("the reading at pixel ({u}, {v})"),
-                radius_m: value,
-                min_radius_m: r0 - self.deepest(),
-            };
-        }
-        PerceptionError::BadDepth { u, v, value }
+        let value = depth.r_m()[index];
+        let at = || format!("the reading at pixel ({u}, {v})");
+        self.deeper_than_gel(at, value, self.reference.r_m()[index]).unwrap_or(PerceptionError::BadDepth {
+            u,
+            v,
+            value,
+        })
+    }
+
+    /// The error for a radius `r` that lies deeper than the gel goes below the reference `r0`,
+    /// if it does; `at` names the reading.
+    fn deeper_than_gel(&self, at: impl FnOnce() -> String, r: f32, r0: f32) -> Option<PerceptionError> {
+        // The scan's own test, δ = r₀ − r > deepest, so that the error matches what it flagged.
+        (r >= 0.0 && r.is_finite() && r0 - r > self.deepest()).then(|| PerceptionError::DeeperThanGel {
+            at: at(),
+            radius_m: r,
+            min_radius_m: r0 - self.deepest(),
+        })
     }
 
     /// The pixel a fingertip-frame point projects to (NaN outside the image circle) and r₀ there.
