@@ -953,14 +953,23 @@ mod tests {
         assert_eq!(m.get(ct::GOAL_POSITION), 3000);
     }
 
-    #[test]
-    fn moves_at_profile_velocity() {
+    /// A motor whose clock starts at the returned instant, with the profile items written
+    /// (address, value), torque on and a goal position set.
+    fn moving_to(goal: i32, profile: &[(u16, i32)]) -> (Motor, Instant) {
         let mut m = motor();
         let t0 = Instant::now();
         m.last_update = t0;
-        m.write(112, &100i32.to_le_bytes());
+        for &(address, value) in profile {
+            m.write(address, &value.to_le_bytes());
+        }
         m.write(64, &[1]);
-        m.write(116, &3048i32.to_le_bytes());
+        m.write(116, &goal.to_le_bytes());
+        (m, t0)
+    }
+
+    #[test]
+    fn moves_at_profile_velocity() {
+        let (mut m, t0) = moving_to(3048, &[(112, 100)]);
         // 100 units = 22.9 rev/min = 1563.3 ticks/s.
         m.advance(t0 + Duration::from_millis(200), t0);
         let expected = 2048.0 + 0.2 * 100.0 * 0.229 / 60.0 * 4096.0;
@@ -972,12 +981,7 @@ mod tests {
 
     #[test]
     fn two_updates_at_one_instant_without_an_acceleration_limit_hold_the_shaft() {
-        let mut m = motor();
-        let t0 = Instant::now();
-        m.last_update = t0;
-        m.write(108, &0i32.to_le_bytes());
-        m.write(64, &[1]);
-        m.write(116, &3048i32.to_le_bytes());
+        let (mut m, t0) = moving_to(3048, &[(108, 0)]);
         m.advance(t0, t0);
         assert_eq!(m.shaft_ticks, 2048.0);
         m.advance(t0 + Duration::from_millis(100), t0);
@@ -986,13 +990,7 @@ mod tests {
 
     #[test]
     fn acceleration_limits_the_start() {
-        let mut m = motor();
-        let t0 = Instant::now();
-        m.last_update = t0;
-        m.write(108, &10i32.to_le_bytes());
-        m.write(112, &200i32.to_le_bytes());
-        m.write(64, &[1]);
-        m.write(116, &4000i32.to_le_bytes());
+        let (mut m, t0) = moving_to(4000, &[(108, 10), (112, 200)]);
         let mut t = t0;
         for _ in 0..10 {
             t += Duration::from_millis(10);

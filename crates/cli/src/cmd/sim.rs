@@ -176,11 +176,6 @@ fn world_config(path: Option<&Path>, seed: u64, pile: PileSpec, pile_is: &str) -
 
 fn inhand(args: InhandArgs) -> anyhow::Result<()> {
     anyhow::ensure!(args.trials > 0, "--trials must be at least 1");
-    anyhow::ensure!(
-        args.max_offset_mm.is_finite() && args.max_offset_mm >= 0.0,
-        "--max-offset-mm: expected a distance ≥ 0, got {}",
-        args.max_offset_mm
-    );
     for &label in &args.labels {
         pinch_sim::objects::object(label).with_context(|| format!("--labels: {label}"))?;
     }
@@ -192,10 +187,12 @@ fn inhand(args: InhandArgs) -> anyhow::Result<()> {
         anyhow::ensure!(!dir.exists(), "--dataset {}: already exists; write into a new folder", dir.display());
     }
     let calibration = super::calibration_or_default(args.calibration.as_deref(), "--calibration")?;
+    // Beyond the gel radius the object starts outside both fingertips (run_trials refuses it
+    // too, in metres; this names the flag before the world is built).
     let gel_radius_mm = calibration.radius_m() * 1e3;
     anyhow::ensure!(
-        args.max_offset_mm <= gel_radius_mm,
-        "--max-offset-mm: {} mm would start the object beyond the fingertips (gel radius {gel_radius_mm:.1} mm)",
+        (0.0..=gel_radius_mm).contains(&args.max_offset_mm),
+        "--max-offset-mm: expected a distance from 0 to the gel radius {gel_radius_mm:.1} mm, got {}",
         args.max_offset_mm
     );
     let world_config = world_config(
