@@ -1,6 +1,15 @@
-//! The run report: success as the paper defines it (§IV-B, "the object was extracted from the
-//! pile and classified correctly", counted over all attempts), its breakdown, the confusion of
-//! the predictions against the simulator's ground truth, and the time spent per state.
+//! The run report: success (the single held object sorted into its own bin, counted over all
+//! attempts), the paper's own count beside it, the breakdown, the confusion of the predictions
+//! against the simulator's ground truth, and the time spent per state.
+//!
+//! The paper's 88 % (§IV-B) is 198 of 225 attempts that "resulted in successful object
+//! extraction from the cluttered environment and subsequent object classification": the 198
+//! grasps that were neither failed (12) nor classified as two screws or a plane (12). Its Fig. 9
+//! confusion is over those 198 and holds misnamed screws (1 and 7 taken for 5, 3 and 8 for 6),
+//! so a wrong label still counts there. [`SettingScore::extracted`] is that count: one object
+//! held (by the simulator's ground truth, since the paper calls a grasp of two screws a failed
+//! trial) and sorted into a bin, whatever the label. [`SettingScore::successes`] is the stricter
+//! count, right label only, which the paper does not report.
 //!
 //! Every classification is made twice, from the right fingertip alone (the paper's setting) and
 //! from both fingertips (late fusion), so one run scores both. The machine acts on one of them;
@@ -24,6 +33,7 @@ pub mod paper {
     pub const SUCCESSFUL_GRASPS: usize = 198;
     pub const FAILED_GRASPS: usize = 12;
     pub const TWO_SCREWS_OR_PLANE: usize = 12;
+    /// 198 / 225: attempts that extracted one object and classified it (right or wrong).
     pub const SUCCESS_RATE: f64 = 0.88;
     pub const CONFUSION: &str = "labels 1 and 7 taken for 5, and 3 and 8 taken for 6 (a grasp on the head only)";
 }
@@ -43,10 +53,16 @@ pub fn truth_class(labels: &[u8]) -> u8 {
 pub struct SettingScore {
     /// `right only` or `both fingertips`.
     pub name: String,
+    /// Attempts whose single held object was sorted into its own bin.
     pub successes: usize,
     pub success_rate: f64,
     /// The Wilson interval of `success_rate` over the run's attempts, at [`REPORTED_CONFIDENCE`].
     pub success_interval: Interval,
+    /// Attempts that sorted a single held object into a bin, right or wrong: the paper's count of
+    /// a successful attempt (module docs).
+    pub extracted: usize,
+    pub extracted_rate: f64,
+    pub extracted_interval: Interval,
     /// Classified as two objects or a plane (21, 22) and released.
     pub rejected: usize,
     /// Sorted into the wrong bin, or sorted while holding two objects or none.
@@ -116,6 +132,11 @@ fn is_success(truth: u8, predicted: u8, reject: &[u8]) -> bool {
     truth == predicted && !reject.contains(&predicted)
 }
 
+/// Whether the simulator's ground truth has exactly one object between the fingertips.
+fn holds_one_object(record: &AttemptRecord) -> bool {
+    record.ground_truth_labels.as_ref().is_some_and(|l| l.len() == 1)
+}
+
 fn succeeded(record: &AttemptRecord, reject: &[u8], pick: fn(&AttemptRecord) -> Option<Prediction>) -> bool {
     pick(record).is_some_and(|p| is_success(truth_of(record), p.label, reject))
 }
@@ -126,11 +147,15 @@ fn score(
     reject: &[u8],
     pick: fn(&AttemptRecord) -> Option<Prediction>,
 ) -> SettingScore {
+    let no_interval = Proportion::new(0, 0).wilson_interval(REPORTED_CONFIDENCE);
     let mut s = SettingScore {
         name: name.into(),
         successes: 0,
         success_rate: 0.0,
-        success_interval: Proportion::new(0, 0).wilson_interval(REPORTED_CONFIDENCE),
+        success_interval: no_interval,
+        extracted: 0,
+        extracted_rate: 0.0,
+        extracted_interval: no_interval,
         rejected: 0,
         misclassified: 0,
         correct_classifications: 0,
@@ -145,14 +170,21 @@ fn score(
         s.correct_classifications += usize::from(truth == prediction.label);
         if reject.contains(&prediction.label) {
             s.rejected += 1;
-        } else if is_success(truth, prediction.label, reject) {
+            continue;
+        }
+        s.extracted += usize::from(holds_one_object(record));
+        if is_success(truth, prediction.label, reject) {
             s.successes += 1;
         } else {
             s.misclassified += 1;
         }
     }
-    let rate = Proportion::new(s.successes, records.len());
-    (s.success_rate, s.success_interval) = (rate.rate(), rate.wilson_interval(REPORTED_CONFIDENCE));
+    let rate = |n: usize| {
+        let p = Proportion::new(n, records.len());
+        (p.rate(), p.wilson_interval(REPORTED_CONFIDENCE))
+    };
+    (s.success_rate, s.success_interval) = rate(s.successes);
+    (s.extracted_rate, s.extracted_interval) = rate(s.extracted);
     s
 }
 
@@ -259,10 +291,12 @@ pub fn markdown(report: &RunReport, title_line: &str, figures: &ReportFigures) -
     let scaled = |n: usize| n as f64 * paper::ATTEMPTS as f64 / report.attempts.max(1) as f64;
     let _ = writeln!(md, "# pinch demo report\n\n{title_line}\n");
     let _ = writeln!(md, "## Summary\n");
-    let _ = writeln!(md, "Success as the paper defines it: the object was extracted from the pile and classified");
+    let _ = writeln!(md, "Success: the single held object was sorted into its own bin, over all attempts. The paper's");
+    let _ = writeln!(md, "88 % counts every attempt that extracted one object and classified it, right or wrong");
+    let _ = writeln!(md, "(198 of 225, §IV-B; its Fig. 9 confusion over those 198 holds misnamed screws): the");
     let _ = writeln!(
         md,
-        "correctly, over all attempts. The machine acted on the {} setting.\n",
+        "\"extracted and sorted\" rows. The machine acted on the {} setting.\n",
         if report.acted_on_both { "two-fingertip" } else { "right-fingertip" }
     );
     let _ = writeln!(md, "| | this run | per 225 attempts | paper (§IV-B) |\n|---|---:|---:|---:|");
@@ -294,12 +328,22 @@ pub fn markdown(report: &RunReport, title_line: &str, figures: &ReportFigures) -
             writeln!(md, "| misclassified, {} | {} | {:.0} | — |", s.name, s.misclassified, scaled(s.misclassified));
         let _ = writeln!(
             md,
-            "| **success, {}** | **{}** ({}) | **{:.0}** | **{}** |",
+            "| extracted and sorted (one object, any bin: the paper's count), {} | {} ({}) | {:.0} | {} ({}) |",
+            s.name,
+            pct(s.extracted_rate),
+            s.extracted_interval,
+            scaled(s.extracted),
+            paper::SUCCESSFUL_GRASPS,
+            pct(paper::SUCCESS_RATE)
+        );
+        let _ = writeln!(
+            md,
+            "| **success (sorted into its own bin), {}** | **{}** ({}) | **{:.0}** | ≤ {} |",
             s.name,
             pct(s.success_rate),
             s.success_interval,
             scaled(s.successes),
-            pct(paper::SUCCESS_RATE)
+            paper::SUCCESSFUL_GRASPS
         );
     }
     let _ = writeln!(
@@ -420,6 +464,8 @@ mod tests {
         );
         assert_eq!((report.both.successes, report.both.misclassified, report.both.rejected), (2, 0, 1));
         assert_eq!(report.right_only.success_rate, 0.25);
+        assert_eq!((report.right_only.extracted, report.both.extracted), (2, 2), "one object sorted, right or wrong");
+        assert_eq!(report.right_only.extracted_rate, 0.5);
         assert_eq!((report.failed_grasps, report.multiple_objects_held), (1, 1));
         assert_eq!(report.both.confusion[&(21, 21)], 1, "two held objects are class 21");
         assert_eq!(report.state_times[0].total_s, 8.0);
@@ -428,7 +474,15 @@ mod tests {
         assert_eq!(counts[2][0], 1, "7 taken for 5");
         let md = markdown(&report, "test", &ReportFigures::default());
         assert!(
-            md.contains("| **success, right fingertip only (paper)** | **25.0 %** (95 % interval 4.6–69.9 %)"),
+            md.contains(
+                "| **success (sorted into its own bin), right fingertip only (paper)** | **25.0 %** (95 % interval 4.6–69.9 %)"
+            ),
+            "{md}"
+        );
+        assert!(
+            md.contains(
+                "| extracted and sorted (one object, any bin: the paper's count), right fingertip only (paper) | 50.0 %"
+            ),
             "{md}"
         );
         assert_eq!((report.both_against_right.only_first, report.both_against_right.only_second), (1, 0));

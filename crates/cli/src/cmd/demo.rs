@@ -429,18 +429,23 @@ fn print_summary(report: &RunReport, path: &Path) {
     );
     for s in [&report.right_only, &report.both] {
         println!(
-            "{}: success {:.1} % ({} of {}; {}), two objects or plane {}, misclassified {}",
+            "{}: success {:.1} % ({} of {}; {}), extracted and sorted {:.1} % ({}), two objects or plane {}, \
+             misclassified {}",
             s.name,
             100.0 * s.success_rate,
             s.successes,
             report.attempts,
             s.success_interval,
+            100.0 * s.extracted_rate,
+            s.extracted,
             s.rejected,
             s.misclassified
         );
     }
     println!("{}", pinch_pipeline::report::comparison_sentence(&report.both_against_right));
-    println!("paper: success 88 % (198 of 225), 12 failed grasps, 12 two screws or a plane");
+    println!(
+        "paper: 88 % (198 of 225) extracted and classified, right or wrong; 12 failed grasps, 12 two screws or a plane"
+    );
     println!("{:.2} s per attempt; report: {}", report.mean_attempt_wall_s, path.display());
 }
 
