@@ -356,6 +356,11 @@ struct Report {
     disagreements: usize,
     /// Attempts that held more than one object (the paper's label 21).
     multiple_objects: usize,
+    /// Attempts that sensed a grasp holding exactly one object (ground truth): what the paper's
+    /// 198 successful grasps of 225 (88 %) count, since it counts a grasp of two screws as failed.
+    single_object_grasps: usize,
+    single_object_rate: f64,
+    single_object_interval: Interval,
     plan_failures: usize,
     label_shares: Vec<LabelShare>,
     inhand_runs: usize,
@@ -487,6 +492,8 @@ fn summarise(
     let n = outcomes.len().max(1) as f64;
     let sensed = outcomes.iter().filter(|o| o.sensed_held).count();
     let grasps = Proportion::new(sensed, outcomes.len());
+    let single = outcomes.iter().filter(|o| o.sensed_held && o.truth_labels.len() == 1).count();
+    let singles = Proportion::new(single, outcomes.len());
     let mut grasped: BTreeMap<u8, usize> = BTreeMap::new();
     for o in outcomes.iter().filter(|o| o.sensed_held) {
         for l in &o.truth_labels {
@@ -519,6 +526,9 @@ fn summarise(
         truth_successes: outcomes.iter().filter(|o| o.truth_held()).count(),
         disagreements: outcomes.iter().filter(|o| o.disagrees()).count(),
         multiple_objects: outcomes.iter().filter(|o| o.truth_labels.len() > 1).count(),
+        single_object_grasps: single,
+        single_object_rate: singles.rate(),
+        single_object_interval: singles.wilson_interval(REPORTED_CONFIDENCE),
         plan_failures: outcomes.iter().filter(|o| o.plan_error.is_some()).count(),
         label_shares,
         inhand_runs: inhand.len(),
@@ -552,6 +562,13 @@ fn print_report(r: &Report) {
         r.disagreements
     );
     println!("  several objects at once: {}   no grasp planned: {}", r.multiple_objects, r.plan_failures);
+    println!(
+        "one object held (sensed, and one by the truth): {}/{} = {:.1} % ({}); the paper's 88 % (198 of 225) counts these",
+        r.single_object_grasps,
+        r.attempts,
+        100.0 * r.single_object_rate,
+        r.single_object_interval
+    );
     println!("grasped labels against the pile's share:");
     for s in &r.label_shares {
         println!(

@@ -58,6 +58,9 @@ fn small_run_reports_json_and_records() {
     let report: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
     assert_eq!(report["attempts"], 1);
     assert!(report["success_rate"].as_f64().unwrap() >= 0.0);
+    let one_held = |o: &serde_json::Value| o["sensed_held"] == true && o["truth_labels"].as_array().unwrap().len() == 1;
+    let singles = report["outcomes"].as_array().unwrap().iter().filter(|o| one_held(o)).count();
+    assert_eq!(report["single_object_grasps"], singles, "the paper's count: sensed, one object by the truth");
     assert!(
         report["closing"].as_str().unwrap().starts_with("by touch of the right fingertip"),
         "{}",
