@@ -9,6 +9,7 @@ pub mod cluster;
 pub mod dbscan;
 pub mod pca;
 pub mod perceive;
+pub mod saddle;
 pub mod sensor;
 
 pub use cluster::Cluster;

@@ -8,6 +8,8 @@
 //! [`PerceptionConfig`], whose defaults are the paper's; the paper does not give its DBSCAN
 //! parameters, ours are chosen so that a 4 %-sampled undeformed gel is noise while the thinnest
 //! catalogue object (a 0.8 mm wire) is a cluster, and so that contacts 2 mm apart stay apart.
+//! Beyond the paper, [`PerceptionConfig::merge_saddle_ratio`] joins the clusters that are pieces
+//! of one contact before the four are chosen ([`crate::saddle`]).
 //!
 //! Sampling is seeded and exact in distribution: each undeformed point is kept independently with
 //! probability `undeformed_fraction`, then a uniform `max_points`-subset of the union is kept.
@@ -24,6 +26,7 @@ pub mod overlay;
 
 use crate::cluster::{Cluster, ClusterInput};
 use crate::dbscan::{AnchorLabels, DbscanError, DbscanParams, dbscan};
+use crate::saddle::{self, DeformationField};
 use crate::sensor::{Calibration, DirectionMap, SensorError};
 use nalgebra::{Point3, Vector3};
 use pinch_core::{PointCloud, RadialDepth};
@@ -58,6 +61,11 @@ pub struct PerceptionConfig {
     pub contact_fraction: f64,
     /// Seed of the sampling.
     pub seed: u64,
+    /// None (the default, the paper): every DBSCAN cluster is a contact. Some(ratio): clusters
+    /// whose saddle (the deepest level at which the deformation joins them) is deeper than
+    /// `ratio` times the deeper one's depth are one contact, the pieces of one object (beyond
+    /// the paper; [`crate::saddle`] module docs, 0.44 measured there). In (0, 1].
+    pub merge_saddle_ratio: Option<f64>,
 }
 
 impl Default for PerceptionConfig {
@@ -70,6 +78,7 @@ impl Default for PerceptionConfig {
             max_clusters: 4,
             contact_fraction: 0.30,
             seed: 0,
+            merge_saddle_ratio: None,
         }
     }
 }
@@ -135,6 +144,11 @@ impl PerceptionConfig {
         if !(0.0..=1.0).contains(&self.contact_fraction) {
             return field("contact_fraction", "must be in [0, 1]");
         }
+        if let Some(ratio) = self.merge_saddle_ratio
+            && !(ratio > 0.0 && ratio <= 1.0)
+        {
+            return field("merge_saddle_ratio", "must be in (0, 1] (a fraction of the deeper cluster's depth)");
+        }
         self.dbscan.validate()?;
         Ok(())
     }
@@ -156,9 +170,9 @@ pub struct Perception {
     pub is_core: Vec<bool>,
     /// Label of each point: 0 for noise or a cluster beyond `max_clusters`, else its cluster's label.
     pub labels: Vec<u8>,
-    /// The kept clusters, largest first; `clusters[k].label == k + 1`.
     pub clusters: Vec<Cluster>,
-    /// Clusters DBSCAN found before keeping the largest `max_clusters`.
+    /// Clusters DBSCAN found, before the pieces of a contact are joined (`merge_saddle_ratio`) and
+    /// the largest `max_clusters` kept.
     pub dbscan_cluster_count: usize,
     /// Deformed points (δ above the threshold) in the input, before sampling.
     pub deformed_count: usize,
@@ -267,7 +281,26 @@ impl Perceiver {
         };
         let pixels = chosen.iter().map(|&i| [(i as usize % width) as f32, (i as usize / width) as f32]).collect();
         let input = SampledPoints { points, source: chosen, pixels, deformation };
-        self.finish(input, candidates.deformed.len())
+        let field = self.saddle_floor().map(|floor| {
+            let reference = |i: usize| match &self.uniform_reference {
+                Some((r0, _)) => *r0,
+                None => self.reference.r_m()[i],
+            };
+            let deformed = r.iter().enumerate().map(|(i, &r)| (i as u32, reference(i) - r));
+            self.field(deformed.filter(|&(_, delta)| delta > floor))
+        });
+        self.finish(input, candidates.deformed.len(), field)
+    }
+
+    /// The lowest saddle that can join two clusters (a cluster is at least the threshold deep),
+    /// when [`PerceptionConfig::merge_saddle_ratio`] is set.
+    fn saddle_floor(&self) -> Option<f32> {
+        self.config.merge_saddle_ratio.map(|ratio| (ratio * self.config.deformation_threshold_m) as f32)
+    }
+
+    fn field(&self, pixels: impl Iterator<Item = (u32, f32)>) -> DeformationField {
+        let (width, height) = (self.calibration.width() as usize, self.calibration.height() as usize);
+        DeformationField { width, height, pixels: pixels.collect() }
     }
 
     /// Perception of a point cloud in this sensor's fingertip frame. r = |p|; r₀ is the
@@ -298,7 +331,25 @@ impl Perceiver {
             deformation: chosen.iter().map(|&i| r0[i as usize] - r[i as usize]).collect(),
             source: chosen,
         };
-        self.finish(input, candidates.deformed.len())
+        let field = self.saddle_floor().map(|floor| {
+            let deformed = projected.iter().zip(r0.iter().zip(&r)).filter_map(|(&(uv, _), (&r0, &r))| {
+                let delta = r0 - r;
+                self.pixel_index(uv).filter(|_| delta > floor).map(|pixel| (pixel, delta))
+            });
+            let mut pixels: Vec<(u32, f32)> = deformed.collect();
+            // Several points may project to one pixel: the deepest stands for it.
+            pixels.sort_by(|a, b| a.0.cmp(&b.0).then(b.1.total_cmp(&a.1)));
+            pixels.dedup_by_key(|p| p.0);
+            self.field(pixels.into_iter())
+        });
+        self.finish(input, candidates.deformed.len(), field)
+    }
+
+    /// The pixel (v·width + u) nearest to image coordinates `uv`, if inside the image.
+    fn pixel_index(&self, [u, v]: [f32; 2]) -> Option<u32> {
+        let (width, height) = (self.calibration.width() as f32, self.calibration.height() as f32);
+        let (u, v) = (u.round(), v.round());
+        (u >= 0.0 && v >= 0.0 && u < width && v < height).then_some((v * width + u) as u32)
     }
 
     /// The label image of a perception of `depth` (the same frame): every deformed pixel within
@@ -413,13 +464,21 @@ impl Perceiver {
     }
 
     /// DBSCAN, cluster ranking and description.
-    fn finish(&self, input: SampledPoints, deformed_count: usize) -> Result<Perception, PerceptionError> {
+    fn finish(
+        &self,
+        input: SampledPoints,
+        deformed_count: usize,
+        field: Option<DeformationField>,
+    ) -> Result<Perception, PerceptionError> {
         let clustering = dbscan(&input.points, &self.config.dbscan)?;
         let mut members: Vec<Vec<u32>> = vec![Vec::new(); clustering.cluster_count];
         for (i, label) in clustering.labels.iter().enumerate() {
             if let Some(k) = label {
                 members[*k as usize].push(i as u32);
             }
+        }
+        if let (Some(ratio), Some(field)) = (self.config.merge_saddle_ratio, field) {
+            members = self.join_pieces(members, &input, &field, ratio as f32);
         }
         // Largest first; a stable sort keeps DBSCAN's order among equal sizes.
         let mut ranked: Vec<usize> = (0..members.len()).collect();
@@ -450,6 +509,40 @@ impl Perceiver {
             dbscan_cluster_count: clustering.cluster_count,
             deformed_count,
         })
+    }
+}
+
+impl Perceiver {
+    /// Joins the clusters that are pieces of one contact ([`crate::saddle`]); a joined cluster
+    /// keeps the place of its lowest-numbered piece and lists its points in ascending order.
+    fn join_pieces(
+        &self,
+        members: Vec<Vec<u32>>,
+        input: &SampledPoints,
+        field: &DeformationField,
+        ratio: f32,
+    ) -> Vec<Vec<u32>> {
+        if members.len() < 2 {
+            return members;
+        }
+        let seeds: Vec<(u32, usize)> = members
+            .iter()
+            .enumerate()
+            .flat_map(|(k, points)| points.iter().map(move |&i| (i, k)))
+            .filter_map(|(i, k)| self.pixel_index(input.pixels[i as usize]).map(|pixel| (pixel, k)))
+            .collect();
+        let depths: Vec<f32> = members
+            .iter()
+            .map(|points| points.iter().map(|&i| input.deformation[i as usize]).fold(f32::NEG_INFINITY, f32::max))
+            .collect();
+        let group = saddle::groups(&saddle::saddles(field, &seeds, members.len()), &depths, ratio);
+        let mut joined: Vec<Vec<u32>> = vec![Vec::new(); members.len()];
+        for (k, points) in members.into_iter().enumerate() {
+            joined[group[k]].extend(points);
+        }
+        joined.retain(|points| !points.is_empty());
+        joined.iter_mut().for_each(|points| points.sort_unstable());
+        joined
     }
 }
 
