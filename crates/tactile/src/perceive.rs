@@ -38,6 +38,10 @@ use std::path::Path;
 use thiserror::Error;
 use wide::{f32x8, i8x16, i16x8, u8x16};
 
+/// The saddles of [`PerceptionConfig::merge_saddle_ratio`] are found on blocks of this many
+/// pixels a side ([`crate::saddle::saddles`]).
+const SADDLE_POOL_PX: usize = 2;
+
 /// How much deeper than the calibration's largest indentation a reading may be before it is
 /// refused, metres: room for image noise and the 1 µm steps of pinch's depth PNG. A reading
 /// beyond it is no gel surface; most often the file holds δ, or millimetres of another sensor.
@@ -281,21 +285,15 @@ impl Perceiver {
         };
         let pixels = chosen.iter().map(|&i| [(i as usize % width) as f32, (i as usize / width) as f32]).collect();
         let input = SampledPoints { points, source: chosen, pixels, deformation };
-        let field = self.saddle_floor().map(|floor| {
+        let field = |floor: f32| {
             let reference = |i: usize| match &self.uniform_reference {
                 Some((r0, _)) => *r0,
                 None => self.reference.r_m()[i],
             };
             let deformed = r.iter().enumerate().map(|(i, &r)| (i as u32, reference(i) - r));
             self.field(deformed.filter(|&(_, delta)| delta > floor))
-        });
+        };
         self.finish(input, candidates.deformed.len(), field)
-    }
-
-    /// The lowest saddle that can join two clusters (a cluster is at least the threshold deep),
-    /// when [`PerceptionConfig::merge_saddle_ratio`] is set.
-    fn saddle_floor(&self) -> Option<f32> {
-        self.config.merge_saddle_ratio.map(|ratio| (ratio * self.config.deformation_threshold_m) as f32)
     }
 
     fn field(&self, pixels: impl Iterator<Item = (u32, f32)>) -> DeformationField {
@@ -331,7 +329,7 @@ impl Perceiver {
             deformation: chosen.iter().map(|&i| r0[i as usize] - r[i as usize]).collect(),
             source: chosen,
         };
-        let field = self.saddle_floor().map(|floor| {
+        let field = |floor: f32| {
             let deformed = projected.iter().zip(r0.iter().zip(&r)).filter_map(|(&(uv, _), (&r0, &r))| {
                 let delta = r0 - r;
                 self.pixel_index(uv).filter(|_| delta > floor).map(|pixel| (pixel, delta))
@@ -341,7 +339,7 @@ impl Perceiver {
             pixels.sort_by(|a, b| a.0.cmp(&b.0).then(b.1.total_cmp(&a.1)));
             pixels.dedup_by_key(|p| p.0);
             self.field(pixels.into_iter())
-        });
+        };
         self.finish(input, candidates.deformed.len(), field)
     }
 
@@ -468,7 +466,7 @@ impl Perceiver {
         &self,
         input: SampledPoints,
         deformed_count: usize,
-        field: Option<DeformationField>,
+        field: impl FnOnce(f32) -> DeformationField,
     ) -> Result<Perception, PerceptionError> {
         let clustering = dbscan(&input.points, &self.config.dbscan)?;
         let mut members: Vec<Vec<u32>> = vec![Vec::new(); clustering.cluster_count];
@@ -477,7 +475,12 @@ impl Perceiver {
                 members[*k as usize].push(i as u32);
             }
         }
-        if let (Some(ratio), Some(field)) = (self.config.merge_saddle_ratio, field) {
+        // The field is gathered only when there are pieces to join; a cluster is at least the
+        // threshold deep, so no saddle below ratio · threshold can join two.
+        if let Some(ratio) = self.config.merge_saddle_ratio
+            && members.len() >= 2
+        {
+            let field = field((ratio * self.config.deformation_threshold_m) as f32);
             members = self.join_pieces(members, &input, &field, ratio as f32);
         }
         // Largest first; a stable sort keeps DBSCAN's order among equal sizes.
@@ -522,9 +525,6 @@ impl Perceiver {
         field: &DeformationField,
         ratio: f32,
     ) -> Vec<Vec<u32>> {
-        if members.len() < 2 {
-            return members;
-        }
         let seeds: Vec<(u32, usize)> = members
             .iter()
             .enumerate()
@@ -535,7 +535,8 @@ impl Perceiver {
             .iter()
             .map(|points| points.iter().map(|&i| input.deformation[i as usize]).fold(f32::NEG_INFINITY, f32::max))
             .collect();
-        let group = saddle::groups(&saddle::saddles(field, &seeds, members.len()), &depths, ratio);
+        let saddles = saddle::saddles(field, &seeds, members.len(), SADDLE_POOL_PX);
+        let group = saddle::groups(&saddles, &depths, ratio);
         let mut joined: Vec<Vec<u32>> = vec![Vec::new(); members.len()];
         for (k, points) in members.into_iter().enumerate() {
             joined[group[k]].extend(points);

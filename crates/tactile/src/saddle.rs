@@ -13,12 +13,14 @@
 //! The ratio was read off 500 rendered scenes of 1–4 objects whose contacts lie at least 2 mm
 //! apart (`tests/perception_render.rs`): saddles between pieces of one object lie at 0.47–0.84 of
 //! the deeper piece's depth (5th percentile and maximum of 168 pairs), between two objects at
-//! 0–0.59 (95th percentile 0.41, of 1414). Fitted on the scenes 0–249, 0.44 counted 94.4 % of them
-//! right and 93.2 % of the scenes 250–499, against 72 % for DBSCAN alone.
+//! 0–0.59 (95th percentile 0.41, of 1414). Fitted on the scenes 0–249 (joining among the four
+//! clusters kept), 0.44 counted 94.4 % of them right and 93.2 % of the scenes 250–499; joining
+//! before the four are kept, as perception does, counts 95.2 % of all 500 and 94.8 % of 250–499
+//! right, against 72 % for DBSCAN alone.
 //!
-//! The saddles come from one sweep over the deformed pixels, deepest first, that joins each pixel
+//! The saddles come from one sweep over the deformed pixels, deepest first (in 10 µm bins), that joins each pixel
 //! to its lit 4-neighbours with a union–find; the level at which the regions of two clusters first
-//! meet is their saddle. The field is on the sensor's pixel grid: an image gives it directly, a
+//! meet is their saddle, found on blocks of 2 × 2 pixels. The field is on the sensor's pixel grid: an image gives it directly, a
 //! point cloud through the pixels its points project to (a sparse cloud leaves holes, which lower
 //! saddles and so join less).
 
@@ -33,9 +35,17 @@ pub(crate) struct DeformationField {
 
 /// For every pair of the `cluster_count` clusters (a < b, row-major upper triangle), the saddle
 /// δ between them in metres, 0 where they never meet. `seeds` gives each cluster's pixels.
-pub(crate) fn saddles(field: &DeformationField, seeds: &[(u32, usize)], cluster_count: usize) -> Vec<f32> {
-    let mut order: Vec<usize> = (0..field.pixels.len()).collect();
-    order.sort_by(|&a, &b| field.pixels[b].1.total_cmp(&field.pixels[a].1));
+///
+/// The sweep runs on blocks of `pool` × `pool` pixels, each as deep as its deepest pixel: it
+/// visits the field in the order of depth, not of memory, and 1/pool² of the pixels keeps its
+/// working set in cache. On the rendered presses of `pinch bench perception`, the p95 frame took
+/// 15.8 ms with single pixels, 5.1–5.3 ms with 2 × 2 blocks and 3.5 ms with 4 × 4; on the 500
+/// scenes of `tests/perception_render.rs` they counted 479, 476 and 471 right. A 2 × 2 block of
+/// the DenseTact's 640 × 640 pixels, about 0.1 mm across, raises a saddle only by what δ changes
+/// within it, and joins no two contacts that lie farther apart than a block.
+pub(crate) fn saddles(field: &DeformationField, seeds: &[(u32, usize)], cluster_count: usize, pool: usize) -> Vec<f32> {
+    let (field, seeds) = &pooled(field, seeds, pool.max(1));
+    let order = deepest_first(&field.pixels);
     // The dense pixel → slot table is one pass of the frame's size, cheaper than hashing every
     // deformed pixel four times.
     let mut slot_of = vec![u32::MAX; field.width * field.height];
@@ -80,6 +90,53 @@ pub(crate) fn saddles(field: &DeformationField, seeds: &[(u32, usize)], cluster_
     }
     saddle
 }
+
+/// The field and the seeds on blocks of `pool` × `pool` pixels (the blocks at the right and
+/// bottom edges may be smaller); a block is as deep as its deepest pixel.
+fn pooled(field: &DeformationField, seeds: &[(u32, usize)], pool: usize) -> (DeformationField, Vec<(u32, usize)>) {
+    let (width, height) = (field.width.div_ceil(pool), field.height.div_ceil(pool));
+    let block = |pixel: u32| {
+        let (u, v) = (pixel as usize % field.width, pixel as usize / field.width);
+        ((v / pool) * width + u / pool) as u32
+    };
+    let mut depth = vec![f32::NEG_INFINITY; width * height];
+    for &(pixel, delta) in &field.pixels {
+        let b = block(pixel) as usize;
+        depth[b] = depth[b].max(delta);
+    }
+    let pixels = depth.iter().enumerate().filter(|(_, d)| d.is_finite()).map(|(b, &d)| (b as u32, d)).collect();
+    let seeds = seeds.iter().map(|&(pixel, cluster)| (block(pixel), cluster)).collect();
+    (DeformationField { width, height, pixels }, seeds)
+}
+
+/// The pixels' order for the sweep: by δ in bins of [`LEVEL_STEP_M`], deepest first (a counting
+/// sort: a frame of four deep contacts puts some 10⁵ pixels in the field, and a comparison sort
+/// of them cost more than all the rest of the perception).
+fn deepest_first(pixels: &[(u32, f32)]) -> Vec<usize> {
+    let Some(deepest) = pixels.iter().map(|p| p.1).reduce(f32::max) else { return Vec::new() };
+    let shallowest = pixels.iter().map(|p| p.1).fold(deepest, f32::min);
+    let bins = ((deepest - shallowest) / LEVEL_STEP_M) as usize + 1;
+    let bin = |delta: f32| (((deepest - delta) / LEVEL_STEP_M) as usize).min(bins - 1);
+    let mut start = vec![0usize; bins + 1];
+    for p in pixels {
+        start[bin(p.1) + 1] += 1;
+    }
+    for b in 0..bins {
+        start[b + 1] += start[b];
+    }
+    let mut order = vec![0usize; pixels.len()];
+    for (i, p) in pixels.iter().enumerate() {
+        let slot = &mut start[bin(p.1)];
+        order[*slot] = i;
+        *slot += 1;
+    }
+    order
+}
+
+/// The resolution of the saddles: pixels whose δ differ by less are swept in either order, so a
+/// saddle may read up to this much off, metres (pinch's depth PNG has 1 µm
+/// steps; the join ratio's margin is tenths of a millimetre).
+const LEVEL_STEP_M: f32 = 1e-5;
 
 /// Groups the clusters: a and b share a group when their saddle exceeds `ratio` times the
 /// larger of their depths (transitively). Returns each cluster's group, numbered by its
@@ -156,7 +213,7 @@ mod tests {
         // Dents of 4 and 5 mm joined through a 2.5 mm col, a third dent cut off by a gap.
         let field = row(&[4.0, 3.5, 2.5, 3.2, 5.0, 3.0, 0.0, 3.6]);
         let seeds = [(0, 0), (4, 1), (7, 2)];
-        let s = saddles(&field, &seeds, 3);
+        let s = saddles(&field, &seeds, 3, 1);
         assert!((s[1] - 2.5e-3).abs() < 1e-9, "clusters 0 and 1 meet at the col: {s:?}");
         assert_eq!(s[2], 0.0, "cluster 2 never meets cluster 0");
         assert_eq!(s[3 + 2], 0.0, "nor cluster 1");
@@ -166,10 +223,20 @@ mod tests {
     fn dents_join_when_the_saddle_is_deep_against_the_deeper_dent() {
         let field = row(&[4.0, 3.5, 2.5, 3.2, 5.0, 3.0, 0.0, 3.6]);
         let seeds = [(0, 0), (4, 1), (7, 2)];
-        let s = saddles(&field, &seeds, 3);
+        let s = saddles(&field, &seeds, 3, 1);
         let depths = [4.0e-3, 5.0e-3, 3.6e-3];
         assert_eq!(groups(&s, &depths, 0.44), [0, 0, 2], "2.5 mm > 0.44 · 5 mm");
         assert_eq!(groups(&s, &depths, 0.55), [0, 1, 2], "2.5 mm < 0.55 · 5 mm");
+    }
+
+    #[test]
+    fn pooled_blocks_are_as_deep_as_their_deepest_pixel() {
+        // 2 × 2 blocks of the row: 4.0, 3.2, 5.0, 3.6 mm; the col between the first and the third
+        // block is now the second block's 3.2 mm.
+        let field = row(&[4.0, 3.5, 2.5, 3.2, 5.0, 3.0, 0.0, 3.6]);
+        let s = saddles(&field, &[(0, 0), (4, 1), (7, 2)], 3, 2);
+        assert!((s[1] - 3.2e-3).abs() < 1e-9, "{s:?}");
+        assert!((s[3 + 2] - 3.6e-3).abs() < 1e-9, "blocks 3 and 4 touch now: {s:?}");
     }
 
     #[test]
@@ -178,7 +245,7 @@ mod tests {
         let mm = [4.0, 0.0, 4.0, 3.0, 0.0, 3.0, 2.0, 2.0, 2.0];
         let pixels = mm.iter().enumerate().filter(|(_, d)| **d > 0.0).map(|(i, d)| (i as u32, d * 1e-3)).collect();
         let field = DeformationField { width: 3, height: 3, pixels };
-        let s = saddles(&field, &[(0, 0), (2, 1)], 2);
+        let s = saddles(&field, &[(0, 0), (2, 1)], 2, 1);
         assert!((s[1] - 2.0e-3).abs() < 1e-9, "{s:?}");
     }
 }
