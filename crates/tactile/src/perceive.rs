@@ -68,7 +68,8 @@ pub struct PerceptionConfig {
     /// None (the default, the paper): every DBSCAN cluster is a contact. Some(ratio): clusters
     /// whose saddle (the deepest level at which the deformation joins them) is deeper than
     /// `ratio` times the deeper one's depth are one contact, the pieces of one object (beyond
-    /// the paper; [`crate::saddle`] module docs, 0.44 measured there). In (0, 1].
+    /// the paper; [`crate::saddle`] module docs, 0.44 measured there). In (0, 1]. A cluster's
+    /// depth is the largest δ of its sampled points, the saddle is read off every pixel.
     pub merge_saddle_ratio: Option<f64>,
 }
 
@@ -174,6 +175,7 @@ pub struct Perception {
     pub is_core: Vec<bool>,
     /// Label of each point: 0 for noise or a cluster beyond `max_clusters`, else its cluster's label.
     pub labels: Vec<u8>,
+    /// The kept clusters, largest first; `clusters[k].label == k + 1`.
     pub clusters: Vec<Cluster>,
     /// Clusters DBSCAN found, before the pieces of a contact are joined (`merge_saddle_ratio`) and
     /// the largest `max_clusters` kept.
@@ -285,18 +287,16 @@ impl Perceiver {
         };
         let pixels = chosen.iter().map(|&i| [(i as usize % width) as f32, (i as usize / width) as f32]).collect();
         let input = SampledPoints { points, source: chosen, pixels, deformation };
+        // The full reference, not the uniform radius: it is NaN outside the image circle, where
+        // the scan checked nothing, so whatever a foreign image holds there stays out.
         let field = |floor: f32| {
-            let reference = |i: usize| match &self.uniform_reference {
-                Some((r0, _)) => *r0,
-                None => self.reference.r_m()[i],
-            };
-            let deformed = r.iter().enumerate().map(|(i, &r)| (i as u32, reference(i) - r));
-            self.field(deformed.filter(|&(_, delta)| delta > floor))
+            let deformed = r.iter().zip(self.reference.r_m()).enumerate().map(|(i, (&r, &r0))| (i as u32, r0 - r));
+            self.deformation_field(deformed.filter(|&(_, delta)| delta > floor))
         };
         self.finish(input, candidates.deformed.len(), field)
     }
 
-    fn field(&self, pixels: impl Iterator<Item = (u32, f32)>) -> DeformationField {
+    fn deformation_field(&self, pixels: impl Iterator<Item = (u32, f32)>) -> DeformationField {
         let (width, height) = (self.calibration.width() as usize, self.calibration.height() as usize);
         DeformationField { width, height, pixels: pixels.collect() }
     }
@@ -330,15 +330,11 @@ impl Perceiver {
             source: chosen,
         };
         let field = |floor: f32| {
-            let deformed = projected.iter().zip(r0.iter().zip(&r)).filter_map(|(&(uv, _), (&r0, &r))| {
+            let deformed = projected.iter().zip(&r).filter_map(|(&(uv, r0), &r)| {
                 let delta = r0 - r;
-                self.pixel_index(uv).filter(|_| delta > floor).map(|pixel| (pixel, delta))
+                (delta > floor).then(|| self.pixel_index(uv).map(|pixel| (pixel, delta))).flatten()
             });
-            let mut pixels: Vec<(u32, f32)> = deformed.collect();
-            // Several points may project to one pixel: the deepest stands for it.
-            pixels.sort_by(|a, b| a.0.cmp(&b.0).then(b.1.total_cmp(&a.1)));
-            pixels.dedup_by_key(|p| p.0);
-            self.field(pixels.into_iter())
+            self.deformation_field(deformed)
         };
         self.finish(input, candidates.deformed.len(), field)
     }

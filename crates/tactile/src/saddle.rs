@@ -13,19 +13,21 @@
 //! The ratio was read off 500 rendered scenes of 1–4 objects whose contacts lie at least 2 mm
 //! apart (`tests/perception_render.rs`): saddles between pieces of one object lie at 0.47–0.84 of
 //! the deeper piece's depth (5th percentile and maximum of 168 pairs), between two objects at
-//! 0–0.59 (95th percentile 0.41, of 1414). Fitted on the scenes 0–249 (joining among the four
-//! clusters kept), 0.44 counted 94.4 % of them right and 93.2 % of the scenes 250–499; joining
-//! before the four are kept, as perception does, counts 95.2 % of all 500 and 94.8 % of 250–499
-//! right, against 72 % for DBSCAN alone.
+//! 0–0.59 (95th percentile 0.41, of 1414); these saddles were measured on single pixels, at
+//! 0.1 mm steps of δ. Fitted on the scenes 0–249 (joining among the four clusters kept), 0.44
+//! counted 94.4 % of them right and 93.2 % of the scenes 250–499; joining before the four are
+//! kept, as perception does, counts 95.2 % of all 500 and 94.8 % of 250–499 right, against 72 %
+//! for DBSCAN alone.
 //!
-//! The saddles come from one sweep over the deformed pixels, deepest first (in 10 µm bins), that joins each pixel
-//! to its lit 4-neighbours with a union–find; the level at which the regions of two clusters first
-//! meet is their saddle, found on blocks of 2 × 2 pixels. The field is on the sensor's pixel grid: an image gives it directly, a
-//! point cloud through the pixels its points project to (a sparse cloud leaves holes, which lower
-//! saddles and so join less).
+//! The saddles come from one sweep over the deformed pixels, deepest first (in 10 µm bins), that
+//! joins each pixel to its lit 4-neighbours with a union–find; the level at which the regions of
+//! two clusters first meet is their saddle, found on blocks of 2 × 2 pixels. The field is on the
+//! sensor's pixel grid: an image gives it directly, a point cloud through the pixels its points
+//! project to (a sparse cloud leaves holes, which lower saddles and so join less).
 
 /// δ on the sensor's pixel grid, for the pixels deformed by more than the lowest saddle that can
-/// join two clusters.
+/// join two clusters. A pixel may be listed twice (two cloud points on one ray): the deeper
+/// counts.
 pub(crate) struct DeformationField {
     pub width: usize,
     pub height: usize,
@@ -33,8 +35,9 @@ pub(crate) struct DeformationField {
     pub pixels: Vec<(u32, f32)>,
 }
 
-/// For every pair of the `cluster_count` clusters (a < b, row-major upper triangle), the saddle
-/// δ between them in metres, 0 where they never meet. `seeds` gives each cluster's pixels.
+/// For every pair of the `cluster_count` clusters, the saddle δ between them in metres, 0 where
+/// they never meet: an n × n matrix, row-major, of which only the entries (a, b) with a < b are
+/// set. `seeds` gives each cluster's pixels.
 ///
 /// The sweep runs on blocks of `pool` × `pool` pixels, each as deep as its deepest pixel: it
 /// visits the field in the order of depth, not of memory, and 1/pool² of the pixels keeps its
@@ -58,12 +61,23 @@ pub(crate) fn saddles(field: &DeformationField, seeds: &[(u32, usize)], cluster_
             clusters_at[slot as usize].push(cluster);
         }
     }
+    clusters_at.iter_mut().for_each(|clusters| {
+        clusters.sort_unstable();
+        clusters.dedup();
+    });
     let mut sets = DisjointSets::new(field.pixels.len());
     let mut lit = vec![false; field.pixels.len()];
     let mut saddle = vec![0f32; cluster_count * cluster_count];
     for slot in order {
         lit[slot] = true;
         let (pixel, level) = field.pixels[slot];
+        // Clusters seeded in one block (or, from a cloud, one pixel) meet at its own level.
+        let seeded = &clusters_at[slot];
+        for (k, &i) in seeded.iter().enumerate() {
+            for &j in &seeded[k + 1..] {
+                saddle[i * cluster_count + j] = saddle[i * cluster_count + j].max(level);
+            }
+        }
         for neighbour in grid_neighbours(pixel as usize, field.width, field.height) {
             let other = slot_of[neighbour];
             if other == u32::MAX || !lit[other as usize] {
@@ -146,7 +160,8 @@ pub(crate) fn groups(saddle: &[f32], depths_m: &[f32], ratio: f32) -> Vec<usize>
     let mut sets = DisjointSets::new(n);
     for a in 0..n {
         for b in a + 1..n {
-            if saddle[a * n + b] > ratio * depths_m[a].max(depths_m[b]) {
+            let s = saddle[a * n + b];
+            if s > 0.0 && s > ratio * depths_m[a].max(depths_m[b]) {
                 let (ra, rb) = (sets.find(a), sets.find(b));
                 sets.union(ra, rb);
             }
@@ -236,7 +251,22 @@ mod tests {
         let field = row(&[4.0, 3.5, 2.5, 3.2, 5.0, 3.0, 0.0, 3.6]);
         let s = saddles(&field, &[(0, 0), (4, 1), (7, 2)], 3, 2);
         assert!((s[1] - 3.2e-3).abs() < 1e-9, "{s:?}");
-        assert!((s[3 + 2] - 3.6e-3).abs() < 1e-9, "blocks 3 and 4 touch now: {s:?}");
+        assert!((s[3 + 2] - 3.6e-3).abs() < 1e-9, "blocks 2 and 3 (from 0) touch now: {s:?}");
+    }
+
+    #[test]
+    fn clusters_seeded_in_one_block_meet_at_its_depth_and_groups_are_transitive() {
+        // Pixels 2 and 3 fall in one 2 × 2 block, 3.2 mm deep, seeding clusters 0 and 1; cluster 2
+        // joins cluster 1 through the 3.0 mm block at pixels 4 and 5.
+        let field = row(&[0.0, 0.0, 3.0, 3.2, 2.9, 3.0, 4.0, 4.0]);
+        let s = saddles(&field, &[(2, 0), (3, 1), (7, 2)], 3, 2);
+        assert!((s[1] - 3.2e-3).abs() < 1e-9, "{s:?}");
+        assert!((s[3 + 2] - 3.0e-3).abs() < 1e-9, "{s:?}");
+        assert_eq!(groups(&s, &[3.2e-3, 3.2e-3, 4.0e-3], 0.7), [0, 0, 0]);
+        // 0 and 2 never meet, but each joins 1.
+        let chain = [0.0, 3e-3, 0.0, 0.0, 0.0, 3e-3, 0.0, 0.0, 0.0];
+        assert_eq!(groups(&chain, &[4e-3; 3], 0.5), [0, 0, 0], "0–1 and 1–2 join, so 0–2 too");
+        assert_eq!(groups(&[0.0; 9], &[-1e-3; 3], 0.5), [0, 1, 2], "no saddle joins nothing");
     }
 
     #[test]

@@ -54,9 +54,9 @@ const MIN_RIGHT_COUNT_ONE_PIECE: f64 = 0.9;
 /// The saddle ratio of `PerceptionConfig::merge_saddle_ratio` measured here (module docs).
 const JOIN_RATIO: f64 = 0.44;
 /// Fraction of scenes counted right with the pieces of a contact joined at `JOIN_RATIO`.
-const MIN_RIGHT_COUNT_JOINED: f64 = 0.88;
+const MIN_RIGHT_COUNT_JOINED: f64 = 0.9;
 /// Fraction of those scenes' objects whose centroid lies within 0.5 mm of the truth.
-const MIN_WITHIN_HALF_MM_JOINED: f64 = 0.85;
+const MIN_WITHIN_HALF_MM_JOINED: f64 = 0.97;
 /// Fraction of correctly counted objects whose centroid must lie within 0.5 mm of the truth.
 const MIN_WITHIN_HALF_MM: f64 = 0.8;
 /// The same over the objects whose deformed region is one piece.

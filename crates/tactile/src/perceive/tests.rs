@@ -357,7 +357,7 @@ fn a_cloud_point_far_outside_the_gel_is_an_error() {
     assert!(err.contains("point 1") && err.contains("--mm"), "{err}");
 }
 
-/// Two 4 mm discs 2.8 mm apart (centres 29° apart on the pressed sphere), and, if `bridge_mm`,
+/// Two discs 1.5 mm in radius, pressed 4 mm deep, 2.8 mm apart (centres 29° apart on the pressed sphere), and, if `bridge_mm`,
 /// a 1 mm wide strip between them pressed that deep: the head and tip of a resting screw with
 /// its shank between them.
 fn two_pieces(c: &Calibration, bridge_mm: Option<f64>) -> RadialDepth {
@@ -384,14 +384,17 @@ fn the_saddle_option_joins_pieces_pressed_together_and_keeps_objects_apart() {
     let centre = joined.clusters[0].centroid_m.coords.cast::<f32>().normalize();
     assert!(centre.dot(&midway) > 0.995, "the joined contact lies between the pieces: {centre}");
     assert_eq!(count(&two_pieces(&c, None), &joining), 2, "undeformed gel between them: two objects");
-    assert_eq!(count(&two_pieces(&c, Some(1.2)), &joining), 2, "a 1.2 mm saddle is shallower than 0.44 · 4 mm");
+    assert_eq!(count(&two_pieces(&c, Some(1.5)), &joining), 2, "a 1.5 mm saddle is shallower than 0.44 · 4 mm");
 
     // The same through a point cloud: the field is rebuilt on the pixels the points project to.
     let map = c.direction_map();
     let cloud: Vec<Point3<f32>> =
         (0..bridged.r_m().len()).filter_map(|i| map.at_index(i).map(|d| Point3::from(d * bridged.r_m()[i]))).collect();
     let from_cloud = perceive_cloud(&PointCloud::new(cloud), &c, &joining).unwrap();
-    assert_eq!(from_cloud.clusters.len(), 1);
-    let err = PerceptionConfig { merge_saddle_ratio: Some(1.5), ..PerceptionConfig::default() }.validate().unwrap_err();
-    assert!(err.to_string().contains("merge_saddle_ratio"), "{err}");
+    assert_eq!((from_cloud.clusters.len(), from_cloud.dbscan_cluster_count), (1, 2));
+    for ratio in [1.5, 0.0, -0.2, f64::NAN] {
+        let config = PerceptionConfig { merge_saddle_ratio: Some(ratio), ..PerceptionConfig::default() };
+        let err = config.validate().unwrap_err();
+        assert!(err.to_string().contains("merge_saddle_ratio"), "{ratio}: {err}");
+    }
 }
