@@ -42,7 +42,7 @@ pub(crate) struct DeformationField {
 /// The sweep runs on blocks of `pool` × `pool` pixels, each as deep as its deepest pixel: it
 /// visits the field in the order of depth, not of memory, and 1/pool² of the pixels keeps its
 /// working set in cache. On the rendered presses of `pinch bench perception`, the p95 frame took
-/// 15.8 ms with single pixels, 5.1–5.3 ms with 2 × 2 blocks and 3.5 ms with 4 × 4; on the 500
+/// 15.8 ms with single pixels, 4.6–6.4 ms with 2 × 2 blocks and 3.5 ms with 4 × 4; on the 500
 /// scenes of `tests/perception_render.rs` they counted 479, 476 and 471 right. A 2 × 2 block of
 /// the DenseTact's 640 × 640 pixels, about 0.1 mm across, raises a saddle only by what δ changes
 /// within it, and joins no two contacts that lie farther apart than a block.
