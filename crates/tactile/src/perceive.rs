@@ -509,9 +509,7 @@ impl Perceiver {
             deformed_count,
         })
     }
-}
 
-impl Perceiver {
     /// Joins the clusters that are pieces of one contact ([`crate::saddle`]); a joined cluster
     /// keeps the place of its lowest-numbered piece and lists its points in ascending order.
     fn join_pieces(

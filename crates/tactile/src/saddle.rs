@@ -75,7 +75,7 @@ pub(crate) fn saddles(field: &DeformationField, seeds: &[(u32, usize)], cluster_
         let seeded = &clusters_at[slot];
         for (k, &i) in seeded.iter().enumerate() {
             for &j in &seeded[k + 1..] {
-                saddle[i * cluster_count + j] = saddle[i * cluster_count + j].max(level);
+                meet(&mut saddle, cluster_count, i, j, level);
             }
         }
         for neighbour in grid_neighbours(pixel as usize, field.width, field.height) {
@@ -89,20 +89,29 @@ pub(crate) fn saddles(field: &DeformationField, seeds: &[(u32, usize)], cluster_
             }
             for &i in &clusters_at[a] {
                 for &j in &clusters_at[b] {
-                    let (lo, hi) = (i.min(j), i.max(j));
-                    if lo != hi && saddle[lo * cluster_count + hi] == 0.0 {
-                        saddle[lo * cluster_count + hi] = level;
-                    }
+                    meet(&mut saddle, cluster_count, i, j, level);
                 }
             }
             let (root, child) = sets.union(a, b);
             let moved = std::mem::take(&mut clusters_at[child]);
-            clusters_at[root].extend(moved);
-            clusters_at[root].sort_unstable();
-            clusters_at[root].dedup();
+            if !moved.is_empty() {
+                clusters_at[root].extend(moved);
+                clusters_at[root].sort_unstable();
+                clusters_at[root].dedup();
+            }
         }
     }
     saddle
+}
+
+/// Records that clusters `i` and `j` meet at `level`, unless they met before: the sweep goes
+/// deepest first, so the first meeting is the saddle.
+fn meet(saddle: &mut [f32], cluster_count: usize, i: usize, j: usize, level: f32) {
+    let (lo, hi) = (i.min(j), i.max(j));
+    let at = &mut saddle[lo * cluster_count + hi];
+    if lo != hi && *at == 0.0 {
+        *at = level;
+    }
 }
 
 /// The field and the seeds on blocks of `pool` × `pool` pixels (the blocks at the right and
@@ -223,12 +232,14 @@ mod tests {
         DeformationField { width: mm.len(), height: 1, pixels }
     }
 
+    /// Dents of 4 and 5 mm (clusters 0 and 1) joined through a 2.5 mm col, and a third dent
+    /// (cluster 2) cut off by a gap.
+    const TWO_DENTS_AND_A_THIRD_MM: [f32; 8] = [4.0, 3.5, 2.5, 3.2, 5.0, 3.0, 0.0, 3.6];
+    const THEIR_SEEDS: [(u32, usize); 3] = [(0, 0), (4, 1), (7, 2)];
+
     #[test]
     fn the_saddle_is_the_highest_level_that_joins_two_dents() {
-        // Dents of 4 and 5 mm joined through a 2.5 mm col, a third dent cut off by a gap.
-        let field = row(&[4.0, 3.5, 2.5, 3.2, 5.0, 3.0, 0.0, 3.6]);
-        let seeds = [(0, 0), (4, 1), (7, 2)];
-        let s = saddles(&field, &seeds, 3, 1);
+        let s = saddles(&row(&TWO_DENTS_AND_A_THIRD_MM), &THEIR_SEEDS, 3, 1);
         assert!((s[1] - 2.5e-3).abs() < 1e-9, "clusters 0 and 1 meet at the col: {s:?}");
         assert_eq!(s[2], 0.0, "cluster 2 never meets cluster 0");
         assert_eq!(s[3 + 2], 0.0, "nor cluster 1");
@@ -236,9 +247,7 @@ mod tests {
 
     #[test]
     fn dents_join_when_the_saddle_is_deep_against_the_deeper_dent() {
-        let field = row(&[4.0, 3.5, 2.5, 3.2, 5.0, 3.0, 0.0, 3.6]);
-        let seeds = [(0, 0), (4, 1), (7, 2)];
-        let s = saddles(&field, &seeds, 3, 1);
+        let s = saddles(&row(&TWO_DENTS_AND_A_THIRD_MM), &THEIR_SEEDS, 3, 1);
         let depths = [4.0e-3, 5.0e-3, 3.6e-3];
         assert_eq!(groups(&s, &depths, 0.44), [0, 0, 2], "2.5 mm > 0.44 · 5 mm");
         assert_eq!(groups(&s, &depths, 0.55), [0, 1, 2], "2.5 mm < 0.55 · 5 mm");
@@ -248,8 +257,7 @@ mod tests {
     fn pooled_blocks_are_as_deep_as_their_deepest_pixel() {
         // 2 × 2 blocks of the row: 4.0, 3.2, 5.0, 3.6 mm; the col between the first and the third
         // block is now the second block's 3.2 mm.
-        let field = row(&[4.0, 3.5, 2.5, 3.2, 5.0, 3.0, 0.0, 3.6]);
-        let s = saddles(&field, &[(0, 0), (4, 1), (7, 2)], 3, 2);
+        let s = saddles(&row(&TWO_DENTS_AND_A_THIRD_MM), &THEIR_SEEDS, 3, 2);
         assert!((s[1] - 3.2e-3).abs() < 1e-9, "{s:?}");
         assert!((s[3 + 2] - 3.6e-3).abs() < 1e-9, "blocks 2 and 3 (from 0) touch now: {s:?}");
     }

@@ -26,8 +26,7 @@
 //! contact joined (`PerceptionConfig::merge_saddle_ratio` = 0.44, `pinch_tactile::saddle`, whose
 //! ratio was read off the cluster pairs of scenes 0–249 of this very set): 476 of 500 right
 //! (95.2 %; 237 of the 250 scenes from 250 on), and 99.3 % of the 1179 centroids of the scenes
-//! counted right within 0.5 mm. The
-//! assertions below are floors under these figures.
+//! counted right within 0.5 mm. The assertions below are floors under these figures.
 //!
 //! On the earlier single stream of scenes (68.0 %, 94.6 % one-piece), the pieces were measured
 //! apart: the bottleneck deformation between two pieces of one object, 1.9–3.0 mm, and between
