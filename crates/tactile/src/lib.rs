@@ -14,3 +14,4 @@ pub mod sensor;
 
 pub use cluster::Cluster;
 pub use perceive::{LabelImage, Perceiver, Perception, PerceptionConfig, PerceptionError, perceive, perceive_cloud};
+pub use saddle::PieceJoin;

@@ -8,7 +8,7 @@
 //! [`PerceptionConfig`], whose defaults are the paper's; the paper does not give its DBSCAN
 //! parameters, ours are chosen so that a 4 %-sampled undeformed gel is noise while the thinnest
 //! catalogue object (a 0.8 mm wire) is a cluster, and so that contacts 2 mm apart stay apart.
-//! Beyond the paper, [`PerceptionConfig::merge_saddle_ratio`] joins the clusters that are pieces
+//! Beyond the paper, [`PerceptionConfig::join_pieces`] joins the clusters that are pieces
 //! of one contact before the four are chosen ([`crate::saddle`]).
 //!
 //! Sampling is seeded and exact in distribution: each undeformed point is kept independently with
@@ -26,7 +26,7 @@ pub mod overlay;
 
 use crate::cluster::{Cluster, ClusterInput};
 use crate::dbscan::{AnchorLabels, DbscanError, DbscanParams, dbscan};
-use crate::saddle::{self, DeformationField};
+use crate::saddle::{self, DeformationField, PieceJoin};
 use crate::sensor::{Calibration, DirectionMap, SensorError};
 use nalgebra::{Point3, Vector3};
 use pinch_core::{PointCloud, RadialDepth};
@@ -38,7 +38,7 @@ use std::path::Path;
 use thiserror::Error;
 use wide::{f32x8, i8x16, i16x8, u8x16};
 
-/// The saddles of [`PerceptionConfig::merge_saddle_ratio`] are found on blocks of this many
+/// The saddles of [`PerceptionConfig::join_pieces`] are found on blocks of this many
 /// pixels a side ([`crate::saddle::saddles`]).
 const SADDLE_POOL_PX: usize = 2;
 
@@ -65,12 +65,12 @@ pub struct PerceptionConfig {
     pub contact_fraction: f64,
     /// Seed of the sampling.
     pub seed: u64,
-    /// None (the default, the paper): every DBSCAN cluster is a contact. Some(ratio): clusters
-    /// whose saddle (the deepest level at which the deformation joins them) is deeper than
-    /// `ratio` times the deeper one's depth are one contact, the pieces of one object (beyond
-    /// the paper; [`crate::saddle`] module docs, 0.44 measured there). In (0, 1]. A cluster's
-    /// depth is the largest δ of its sampled points, the saddle is read off every pixel.
-    pub merge_saddle_ratio: Option<f64>,
+    /// None (the default, the paper): every DBSCAN cluster is a contact. Some(rule): clusters
+    /// whose saddle (the deepest level at which the deformation joins them) passes `rule` are
+    /// one contact, the pieces of one object (beyond the paper; [`crate::saddle`] module docs).
+    /// In TOML an empty `[join_pieces]` table takes the measured rule. A cluster's depth is the
+    /// largest δ of its sampled points, the saddle is read off every pixel.
+    pub join_pieces: Option<PieceJoin>,
 }
 
 impl Default for PerceptionConfig {
@@ -83,7 +83,7 @@ impl Default for PerceptionConfig {
             max_clusters: 4,
             contact_fraction: 0.30,
             seed: 0,
-            merge_saddle_ratio: None,
+            join_pieces: None,
         }
     }
 }
@@ -149,10 +149,8 @@ impl PerceptionConfig {
         if !(0.0..=1.0).contains(&self.contact_fraction) {
             return field("contact_fraction", "must be in [0, 1]");
         }
-        if let Some(ratio) = self.merge_saddle_ratio
-            && !(ratio > 0.0 && ratio <= 1.0)
-        {
-            return field("merge_saddle_ratio", "must be in (0, 1] (a fraction of the deeper cluster's depth)");
+        if let Some((name, problem)) = self.join_pieces.as_ref().and_then(PieceJoin::invalid_field) {
+            return Err(PerceptionError::Field { field: "join_pieces", problem: format!("`{name}` {problem}") });
         }
         self.dbscan.validate()?;
         Ok(())
@@ -177,7 +175,7 @@ pub struct Perception {
     pub labels: Vec<u8>,
     /// The kept clusters, largest first; `clusters[k].label == k + 1`.
     pub clusters: Vec<Cluster>,
-    /// Clusters DBSCAN found, before the pieces of a contact are joined (`merge_saddle_ratio`) and
+    /// Clusters DBSCAN found, before the pieces of a contact are joined (`join_pieces`) and
     /// the largest `max_clusters` kept.
     pub dbscan_cluster_count: usize,
     /// Deformed points (δ above the threshold) in the input, before sampling.
@@ -473,11 +471,11 @@ impl Perceiver {
         }
         // The field is gathered only when there are pieces to join; a cluster is at least the
         // threshold deep, so no saddle below ratio · threshold can join two.
-        if let Some(ratio) = self.config.merge_saddle_ratio
+        if let Some(rule) = &self.config.join_pieces
             && members.len() >= 2
         {
-            let field = field((ratio * self.config.deformation_threshold_m) as f32);
-            members = self.join_pieces(members, &input, &field, ratio as f32);
+            let field = field((rule.min_ratio * self.config.deformation_threshold_m) as f32);
+            members = self.join_pieces(members, &input, &field, rule);
         }
         // Largest first; a stable sort keeps DBSCAN's order among equal sizes.
         let mut ranked: Vec<usize> = (0..members.len()).collect();
@@ -517,7 +515,7 @@ impl Perceiver {
         members: Vec<Vec<u32>>,
         input: &SampledPoints,
         field: &DeformationField,
-        ratio: f32,
+        rule: &PieceJoin,
     ) -> Vec<Vec<u32>> {
         let seeds: Vec<(u32, usize)> = members
             .iter()
@@ -530,7 +528,8 @@ impl Perceiver {
             .map(|points| points.iter().map(|&i| input.deformation[i as usize]).fold(f32::NEG_INFINITY, f32::max))
             .collect();
         let saddles = saddle::saddles(field, &seeds, members.len(), SADDLE_POOL_PX);
-        let group = saddle::groups(&saddles, &depths, ratio);
+        let points = |k: usize| -> Vec<Point3<f32>> { members[k].iter().map(|&i| input.points[i as usize]).collect() };
+        let group = saddle::groups(&saddles, &depths, rule, |a, b| saddle::nearest_distance_m(&points(a), &points(b)));
         let mut joined: Vec<Vec<u32>> = vec![Vec::new(); members.len()];
         for (k, points) in members.into_iter().enumerate() {
             joined[group[k]].extend(points);

@@ -1,5 +1,5 @@
 //! Joining the pieces of one contact, an option beyond the paper
-//! ([`crate::PerceptionConfig::merge_saddle_ratio`]).
+//! ([`crate::PerceptionConfig::join_pieces`]).
 //!
 //! The paper's DBSCAN (§III-B) counts the pieces of the region deformed by more than 3 mm. A
 //! pan-head screw resting on the gel presses in with its head and its tip, a paper clip with two
@@ -7,23 +7,94 @@
 //! pieces of one object the gel stays pressed (the shank holds it down); between two objects it
 //! rises towards the undeformed surface. The measure of that is the saddle, the col of the
 //! deformation field δ: the highest level at which a path of pixels joins the two clusters, with δ
-//! above that level all along it (topographic prominence, applied to dents). Two clusters are
-//! joined when their saddle is deeper than `ratio` times the deeper cluster's depth.
+//! above that level all along it (topographic prominence, applied to dents).
 //!
-//! The ratio was read off 500 rendered scenes of 1–4 objects whose contacts lie at least 2 mm
-//! apart (`tests/perception_render.rs`): saddles between pieces of one object lie at 0.47–0.84 of
-//! the deeper piece's depth (5th percentile and maximum of 168 pairs), between two objects at
-//! 0–0.59 (95th percentile 0.41, of 1414); these saddles were measured on single pixels, at
-//! 0.1 mm steps of δ. Fitted on the scenes 0–249 (joining among the four clusters kept), 0.44
-//! counted 94.4 % of them right and 93.2 % of the scenes 250–499; joining before the four are
-//! kept, as perception does, counts 95.2 % of all 500 and 94.8 % of 250–499 right, against 72 %
-//! for DBSCAN alone.
+//! How deep a saddle must be depends on the gap between the clusters. Outside a contact the gel
+//! falls off as Hertz's exterior displacement, about as 1/ρ of the distance from the contact's
+//! centre in contact radii (Johnson, *Contact Mechanics*, §3.4; pinch's renderer models it so),
+//! so two objects pressed a hair apart leave a deep col between them from their skirts alone,
+//! while a col as deep across a wide gap can only be an object's own body holding the gel down.
+//! [`PieceJoin`] asks the saddle to exceed a ratio of the deeper cluster's depth that falls with
+//! the gap: 0.53 for clusters that touch, 0.03 less per millimetre, never under 0.40, and no
+//! join across 5 mm or more.
+//!
+//! Those numbers were fitted to the rendered scenes of `tests/perception_render.rs` (1–4 objects
+//! whose contacts lie at least 2 mm apart), 500 of seed 2024 and 500 of seed 2025: 4605 cluster
+//! pairs, 634 of them pieces of one object. On seed 2024, saddles between pieces of one object
+//! lie at ≥ 0.51 of the deeper piece's depth for gaps under 1.5 mm and at 0.41–0.43 for gaps of
+//! 3.5–5 mm; between two objects they reach 0.47 below 2 mm and 0.39–0.45 at 3.5–5 mm. The rule
+//! counts 495 and 491 of those 500 scenes right, and 488 of 500 scenes of seed 2026, which no
+//! fit saw (97.6 %; DBSCAN alone 342). One ratio at every gap, 0.44 ([`PieceJoin::constant`]),
+//! counts 476 and 477 of the fitted sets right. What is left is mostly label 9, the 1/4"-28 screw
+//! whose 12.5 mm head holds its shank off the gel: its pieces' saddles, 0.41–0.43 of their depth
+//! at 2–4 mm, are as deep as some between two flat objects pressed deep.
+//!
+//! The pairs are joined deepest saddle first, as a rising water level would merge the dents,
+//! and a joined group is measured as one: its depth is its deepest piece's, its gap to another
+//! group that of their nearest pieces. Otherwise a third cluster could join a piece far from it
+//! through the saddle of that piece's near neighbour.
 //!
 //! The saddles come from one sweep over the deformed pixels, deepest first (in 10 µm bins), that
 //! joins each pixel to its lit 4-neighbours with a union–find; the level at which the regions of
 //! two clusters first meet is their saddle, found on blocks of 2 × 2 pixels. The field is on the
 //! sensor's pixel grid: an image gives it directly, a point cloud through the pixels its points
-//! project to (a sparse cloud leaves holes, which lower saddles and so join less).
+//! project to (a sparse cloud leaves holes, which lower saddles and so join less). Gaps are the
+//! nearest distance between the clusters' sampled points in the fingertip frame.
+
+use nalgebra::{Point3, Vector3};
+use serde::{Deserialize, Serialize};
+
+/// When two clusters are pieces of one contact (module docs): their saddle exceeds
+/// [`PieceJoin::required_ratio`] of the gap between them, times the deeper one's depth.
+/// The defaults are the values measured in the module docs.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct PieceJoin {
+    /// The ratio asked of clusters that touch (gap 0); in (0, 1].
+    pub ratio_at_touch: f64,
+    /// How much the ratio falls per metre of gap, 1/m (35 /m is 0.035 per millimetre); ≥ 0.
+    pub ratio_drop_per_m: f64,
+    /// The ratio never falls below this; in (0, `ratio_at_touch`].
+    pub min_ratio: f64,
+    /// Clusters this far apart or farther are never joined, metres; > 0 (may be infinite).
+    pub max_gap_m: f64,
+}
+
+impl Default for PieceJoin {
+    fn default() -> Self {
+        Self { ratio_at_touch: 0.53, ratio_drop_per_m: 30.0, min_ratio: 0.40, max_gap_m: 0.005 }
+    }
+}
+
+impl PieceJoin {
+    /// One ratio at every gap: the rule of a single saddle ratio.
+    pub fn constant(ratio: f64) -> Self {
+        Self { ratio_at_touch: ratio, ratio_drop_per_m: 0.0, min_ratio: ratio, max_gap_m: f64::INFINITY }
+    }
+
+    /// The fraction of the deeper cluster's depth that the saddle must exceed for clusters
+    /// `gap_m` apart; None where they are too far apart to join.
+    pub fn required_ratio(&self, gap_m: f64) -> Option<f64> {
+        (gap_m < self.max_gap_m).then(|| (self.ratio_at_touch - self.ratio_drop_per_m * gap_m).max(self.min_ratio))
+    }
+
+    /// The first field out of its range, and what the range is.
+    pub fn invalid_field(&self) -> Option<(&'static str, &'static str)> {
+        if !(self.ratio_at_touch > 0.0 && self.ratio_at_touch <= 1.0) {
+            return Some(("ratio_at_touch", "must be in (0, 1] (a fraction of the deeper cluster's depth)"));
+        }
+        if !(self.ratio_drop_per_m.is_finite() && self.ratio_drop_per_m >= 0.0) {
+            return Some(("ratio_drop_per_m", "must be finite and ≥ 0 (per metre of gap)"));
+        }
+        if !(self.min_ratio > 0.0 && self.min_ratio <= self.ratio_at_touch) {
+            return Some(("min_ratio", "must be in (0, ratio_at_touch]"));
+        }
+        if self.max_gap_m.is_nan() || self.max_gap_m <= 0.0 {
+            return Some(("max_gap_m", "must be > 0 m (it may be inf)"));
+        }
+        None
+    }
+}
 
 /// δ on the sensor's pixel grid, for the pixels deformed by more than the lowest saddle that can
 /// join two clusters. A pixel may be listed twice (two cloud points on one ray): the deeper
@@ -161,23 +232,86 @@ fn deepest_first(pixels: &[(u32, f32)]) -> Vec<usize> {
 /// steps; the join ratio's margin is tenths of a millimetre).
 const LEVEL_STEP_M: f32 = 1e-5;
 
-/// Groups the clusters: a and b share a group when their saddle exceeds `ratio` times the
-/// larger of their depths (transitively). Returns each cluster's group, numbered by its
-/// lowest-indexed cluster.
-pub(crate) fn groups(saddle: &[f32], depths_m: &[f32], ratio: f32) -> Vec<usize> {
+/// Groups the clusters (each cluster's group, numbered by its lowest-indexed cluster): the
+/// pairs are taken deepest saddle first, as the regions of a rising water level would meet, and
+/// two groups join when their saddle passes `rule` for the deeper of their depths and the gap
+/// between their nearest clusters. `gap_m(a, b)` measures clusters a and b; it is asked only for
+/// pairs whose saddle could pass at any gap.
+pub(crate) fn groups(
+    saddle: &[f32],
+    depths_m: &[f32],
+    rule: &PieceJoin,
+    mut gap_m: impl FnMut(usize, usize) -> f32,
+) -> Vec<usize> {
     let n = depths_m.len();
-    let mut sets = DisjointSets::new(n);
-    for a in 0..n {
-        for b in a + 1..n {
-            let s = saddle[a * n + b];
-            if s > 0.0 && s > ratio * depths_m[a].max(depths_m[b]) {
-                let (ra, rb) = (sets.find(a), sets.find(b));
-                sets.union(ra, rb);
+    let mut pairs: Vec<(usize, usize)> =
+        (0..n).flat_map(|a| (a + 1..n).map(move |b| (a, b))).filter(|&(a, b)| saddle[a * n + b] > 0.0).collect();
+    // Stable: pairs of equal saddle keep their index order.
+    pairs.sort_by(|p, q| saddle[q.0 * n + q.1].total_cmp(&saddle[p.0 * n + p.1]));
+    let mut group: Vec<usize> = (0..n).collect();
+    let mut gaps = vec![f32::NAN; n * n];
+    for (a, b) in pairs {
+        let (ga, gb) = (group[a], group[b]);
+        if ga == gb {
+            continue;
+        }
+        let members = |g: usize| -> Vec<usize> { (0..n).filter(|&k| group[k] == g).collect() };
+        let (xs, ys) = (members(ga), members(gb));
+        let depth = xs.iter().chain(&ys).map(|&k| depths_m[k]).fold(f32::NEG_INFINITY, f32::max);
+        let level = saddle[a * n + b];
+        if f64::from(level) <= rule.min_ratio * f64::from(depth) {
+            continue;
+        }
+        let mut gap = f32::INFINITY;
+        for &i in &xs {
+            for &j in &ys {
+                let at = &mut gaps[i.min(j) * n + i.max(j)];
+                if at.is_nan() {
+                    *at = gap_m(i, j);
+                }
+                gap = gap.min(*at);
             }
         }
+        if rule.required_ratio(f64::from(gap)).is_some_and(|ratio| f64::from(level) > ratio * f64::from(depth)) {
+            let (keep, gone) = (ga.min(gb), ga.max(gb));
+            group.iter_mut().filter(|g| **g == gone).for_each(|g| *g = keep);
+        }
     }
-    let roots: Vec<usize> = (0..n).map(|k| sets.find(k)).collect();
-    (0..n).map(|k| roots.iter().position(|&r| r == roots[k]).expect("k's own root is in the list")).collect()
+    group
+}
+
+/// The smallest distance between a point of `a` and one of `b`, metres (∞ when either is empty).
+/// Both are ordered along the line between their centroids and visited from their facing ends;
+/// a pair is measured only while that line's projections alone cannot rule it out. Exact, and
+/// for two clusters side by side it measures little more than their facing rims. (A k-d tree
+/// crate would do as well; the clusters are at most a few thousand points.)
+pub(crate) fn nearest_distance_m(a: &[Point3<f32>], b: &[Point3<f32>]) -> f32 {
+    let centroid =
+        |points: &[Point3<f32>]| points.iter().fold(Vector3::zeros(), |s, p| s + p.coords) / points.len() as f32;
+    if a.is_empty() || b.is_empty() {
+        return f32::INFINITY;
+    }
+    let axis = (centroid(b) - centroid(a)).try_normalize(f32::EPSILON).unwrap_or_else(Vector3::x);
+    let along = |points: &[Point3<f32>]| {
+        let mut projected: Vec<(f32, usize)> = points.iter().map(|p| p.coords.dot(&axis)).zip(0..).collect();
+        projected.sort_by(|p, q| p.0.total_cmp(&q.0));
+        projected
+    };
+    let (from_a, from_b) = (along(a), along(b));
+    let mut best = f32::INFINITY;
+    // a from its end nearest b, b from its end nearest a: |p − q| ≥ q·axis − p·axis.
+    for &(pa, i) in from_a.iter().rev() {
+        if from_b[0].0 - pa >= best {
+            break;
+        }
+        for &(qb, j) in &from_b {
+            if qb - pa >= best {
+                break;
+            }
+            best = best.min((a[i] - b[j]).norm());
+        }
+    }
+    best
 }
 
 fn grid_neighbours(pixel: usize, width: usize, height: usize) -> impl Iterator<Item = usize> {
@@ -249,8 +383,9 @@ mod tests {
     fn dents_join_when_the_saddle_is_deep_against_the_deeper_dent() {
         let s = saddles(&row(&TWO_DENTS_AND_A_THIRD_MM), &THEIR_SEEDS, 3, 1);
         let depths = [4.0e-3, 5.0e-3, 3.6e-3];
-        assert_eq!(groups(&s, &depths, 0.44), [0, 0, 2], "2.5 mm > 0.44 · 5 mm");
-        assert_eq!(groups(&s, &depths, 0.55), [0, 1, 2], "2.5 mm < 0.55 · 5 mm");
+        let apart = |_: usize, _: usize| 1e-3;
+        assert_eq!(groups(&s, &depths, &PieceJoin::constant(0.44), apart), [0, 0, 2], "2.5 mm > 0.44 · 5 mm");
+        assert_eq!(groups(&s, &depths, &PieceJoin::constant(0.55), apart), [0, 1, 2], "2.5 mm < 0.55 · 5 mm");
     }
 
     #[test]
@@ -270,11 +405,79 @@ mod tests {
         let s = saddles(&field, &[(2, 0), (3, 1), (7, 2)], 3, 2);
         assert!((s[1] - 3.2e-3).abs() < 1e-9, "{s:?}");
         assert!((s[3 + 2] - 3.0e-3).abs() < 1e-9, "{s:?}");
-        assert_eq!(groups(&s, &[3.2e-3, 3.2e-3, 4.0e-3], 0.7), [0, 0, 0]);
+        let (rule, apart) = (PieceJoin::constant(0.7), |_: usize, _: usize| 1e-3);
+        assert_eq!(groups(&s, &[3.2e-3, 3.2e-3, 4.0e-3], &rule, apart), [0, 0, 0]);
         // 0 and 2 never meet, but each joins 1.
         let chain = [0.0, 3e-3, 0.0, 0.0, 0.0, 3e-3, 0.0, 0.0, 0.0];
-        assert_eq!(groups(&chain, &[4e-3; 3], 0.5), [0, 0, 0], "0–1 and 1–2 join, so 0–2 too");
-        assert_eq!(groups(&[0.0; 9], &[-1e-3; 3], 0.5), [0, 1, 2], "no saddle joins nothing");
+        let half = PieceJoin::constant(0.5);
+        assert_eq!(groups(&chain, &[4e-3; 3], &half, apart), [0, 0, 0], "0–1 and 1–2 join, so 0–2 too");
+        assert_eq!(groups(&[0.0; 9], &[-1e-3; 3], &half, apart), [0, 1, 2], "no saddle joins nothing");
+    }
+
+    #[test]
+    fn the_ratio_asked_falls_with_the_gap_and_ends_at_the_widest_gap() {
+        let rule = PieceJoin::default();
+        let at = |mm: f64| rule.required_ratio(mm * 1e-3);
+        assert!((at(0.0).unwrap() - 0.53).abs() < 1e-12);
+        assert!((at(2.0).unwrap() - 0.47).abs() < 1e-12);
+        assert_eq!(at(4.5), Some(0.40), "never below min_ratio");
+        assert_eq!(at(5.0), None, "5 mm apart: never one contact");
+        // A 2.2 mm saddle under 4.5 mm dents: 0.49 of the depth, enough 3 mm apart (0.44
+        // asked), not 1 mm apart (0.50 asked).
+        let s = [0.0, 2.2e-3, 0.0, 0.0];
+        assert_eq!(groups(&s, &[4.5e-3; 2], &rule, |_, _| 3e-3), [0, 0]);
+        assert_eq!(groups(&s, &[4.5e-3; 2], &rule, |_, _| 1e-3), [0, 1]);
+    }
+
+    #[test]
+    fn a_joined_group_meets_others_at_its_nearest_piece_and_deepest_depth() {
+        // Clusters 0 and 1 are pieces (2.5 mm saddle, 1 mm apart); 2 meets both at 2.4 mm
+        // through them. 2 lies 4 mm from 0, where 2.4 mm would pass (0.41 · 5.4 mm = 2.21 mm),
+        // but 1 mm from 1, where the rule asks 0.50 · 5.4 mm = 2.7 mm: 2 stays apart.
+        let n = 3;
+        let mut s = vec![0.0; n * n];
+        (s[1], s[2], s[n + 2]) = (2.5e-3, 2.4e-3, 2.4e-3);
+        let gaps = |a: usize, b: usize| match (a, b) {
+            (0, 1) => 1e-3,
+            (0, 2) => 4e-3,
+            _ => 1e-3,
+        };
+        let depths = [3.9e-3, 3.8e-3, 5.4e-3];
+        assert_eq!(groups(&s, &depths, &PieceJoin::default(), gaps), [0, 0, 2]);
+        let far = |a: usize, b: usize| if (a, b) == (0, 1) { 1e-3 } else { 4e-3 };
+        assert_eq!(groups(&s, &depths, &PieceJoin::default(), far), [0, 0, 0], "4 mm from both: joins");
+    }
+
+    #[test]
+    fn the_nearest_distance_between_point_sets_is_exact() {
+        use rand::{Rng, SeedableRng};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
+        let mut blob = |n: usize, at: [f32; 3], spread: f32| -> Vec<Point3<f32>> {
+            (0..n).map(|_| Point3::from(at).map(|c| c + rng.random_range(-spread..spread))).collect()
+        };
+        for (a, b) in [
+            (blob(300, [0.0, 0.0, 0.0], 2e-3), blob(200, [5e-3, 1e-3, 0.0], 2e-3)),
+            (blob(100, [0.0, 0.0, 0.0], 3e-3), blob(150, [1e-3, 0.0, 0.0], 3e-3)),
+            (blob(50, [0.0, 0.0, 0.0], 1e-3), blob(60, [0.0, 0.0, 0.0], 1e-3)),
+        ] {
+            let brute = a.iter().flat_map(|p| b.iter().map(move |q| (p - q).norm())).fold(f32::INFINITY, f32::min);
+            assert_eq!(nearest_distance_m(&a, &b), brute);
+        }
+        assert_eq!(nearest_distance_m(&[], &[Point3::origin()]), f32::INFINITY);
+    }
+
+    #[test]
+    fn bad_rules_name_their_field() {
+        let bad = [
+            PieceJoin { ratio_at_touch: 1.5, ..PieceJoin::default() },
+            PieceJoin { ratio_drop_per_m: -1.0, ..PieceJoin::default() },
+            PieceJoin { min_ratio: 0.6, ..PieceJoin::default() },
+            PieceJoin { max_gap_m: f64::NAN, ..PieceJoin::default() },
+        ];
+        let names: Vec<_> = bad.iter().map(|r| r.invalid_field().unwrap().0).collect();
+        assert_eq!(names, ["ratio_at_touch", "ratio_drop_per_m", "min_ratio", "max_gap_m"]);
+        assert_eq!(PieceJoin::default().invalid_field(), None);
+        assert_eq!(PieceJoin::constant(0.44).invalid_field(), None);
     }
 
     #[test]

@@ -373,18 +373,22 @@ fn two_pieces(c: &Calibration, bridge_mm: Option<f64>) -> RadialDepth {
 #[test]
 fn the_saddle_option_joins_pieces_pressed_together_and_keeps_objects_apart() {
     let c = calib();
-    let joining = PerceptionConfig { merge_saddle_ratio: Some(0.44), ..PerceptionConfig::default() };
+    let joining = PerceptionConfig { join_pieces: Some(PieceJoin::default()), ..PerceptionConfig::default() };
     let count = |depth: &RadialDepth, config: &PerceptionConfig| perceive(depth, &c, config).unwrap().clusters.len();
     let bridged = two_pieces(&c, Some(2.5));
     assert_eq!(count(&bridged, &PerceptionConfig::default()), 2, "the paper's DBSCAN sees two pieces");
     let joined = perceive(&bridged, &c, &joining).unwrap();
-    assert_eq!(joined.clusters.len(), 1, "a 2.5 mm saddle is deeper than 0.44 · 4 mm");
+    assert_eq!(joined.clusters.len(), 1, "a 2.5 mm saddle is deeper than the 0.53 · 4 mm asked at any gap");
     assert_eq!(joined.dbscan_cluster_count, 2);
     let midway = dir(30.0, 30.0).cast::<f32>();
     let centre = joined.clusters[0].centroid_m.coords.cast::<f32>().normalize();
     assert!(centre.dot(&midway) > 0.995, "the joined contact lies between the pieces: {centre}");
     assert_eq!(count(&two_pieces(&c, None), &joining), 2, "undeformed gel between them: two objects");
-    assert_eq!(count(&two_pieces(&c, Some(1.5)), &joining), 2, "a 1.5 mm saddle is shallower than 0.44 · 4 mm");
+    assert_eq!(
+        count(&two_pieces(&c, Some(1.5)), &joining),
+        2,
+        "a 1.5 mm saddle is shallower than the 0.40 · 4 mm asked at any gap"
+    );
 
     // The same through a point cloud: the field is rebuilt on the pixels the points project to.
     let map = c.direction_map();
@@ -393,8 +397,13 @@ fn the_saddle_option_joins_pieces_pressed_together_and_keeps_objects_apart() {
     let from_cloud = perceive_cloud(&PointCloud::new(cloud), &c, &joining).unwrap();
     assert_eq!((from_cloud.clusters.len(), from_cloud.dbscan_cluster_count), (1, 2));
     for ratio in [1.5, 0.0, -0.2, f64::NAN] {
-        let config = PerceptionConfig { merge_saddle_ratio: Some(ratio), ..PerceptionConfig::default() };
-        let err = config.validate().unwrap_err();
-        assert!(err.to_string().contains("merge_saddle_ratio"), "{ratio}: {err}");
+        let rule = PieceJoin { ratio_at_touch: ratio, ..PieceJoin::default() };
+        let config = PerceptionConfig { join_pieces: Some(rule), ..PerceptionConfig::default() };
+        let err = config.validate().unwrap_err().to_string();
+        assert!(err.contains("join_pieces") && err.contains("ratio_at_touch"), "{ratio}: {err}");
     }
+    let toml = PerceptionConfig::from_toml_str("[join_pieces]\nmax_gap_m = 0.004\n", "test").unwrap();
+    assert_eq!(toml.join_pieces, Some(PieceJoin { max_gap_m: 0.004, ..PieceJoin::default() }));
+    let err = PerceptionConfig::from_toml_str("[join_pieces]\nratio = 0.4\n", "test").unwrap_err();
+    assert!(err.to_string().contains("ratio"), "{err}");
 }
