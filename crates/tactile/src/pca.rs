@@ -29,6 +29,17 @@ pub struct Pca2 {
     pub variances_px2: [f64; 2],
 }
 
+impl Pca3 {
+    /// The radius of the disc as large as the ellipse of the two largest axes, metres. A uniform
+    /// disc of radius R has the variance R²/4 along every axis in its plane, so an elliptic patch
+    /// with semi-axes a and b gives 2·(σ₀σ₁)^½ = √(ab), σᵢ the square roots of the two largest
+    /// variances: its equivalent contact radius (Johnson,
+    /// *Contact Mechanics*, §4.2).
+    pub fn equivalent_radius_m(&self) -> f64 {
+        2.0 * (self.variances_m2[0] * self.variances_m2[1]).sqrt().sqrt()
+    }
+}
+
 /// PCA of `points`; `None` when there are none.
 pub fn pca3(points: impl IntoIterator<Item = Point3<f64>> + Clone) -> Option<Pca3> {
     let (n, sum) = points.clone().into_iter().fold((0usize, Vector3::zeros()), |(n, s), p| (n + 1, s + p.coords));
@@ -82,6 +93,26 @@ pub fn pca2(points: impl IntoIterator<Item = [f64; 2]> + Clone) -> Option<Pca2> 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_disc_and_an_ellipse_have_their_equivalent_radius() {
+        // A fine grid over a disc of radius 2 mm, and over an ellipse of semi-axes 4 and 1 mm
+        // (√(4 · 1) = 2 mm too), tilted out of the xy plane.
+        let tilt = nalgebra::Rotation3::from_euler_angles(0.3, -0.2, 0.5);
+        let patch = |a: f64, b: f64| -> Vec<Point3<f64>> {
+            let steps = (-400..=400).map(|i| i as f64 * 1e-5);
+            steps
+                .clone()
+                .flat_map(|x| steps.clone().map(move |y| (x, y)))
+                .filter(|(x, y)| (x / a).powi(2) + (y / b).powi(2) <= 1.0)
+                .map(|(x, y)| tilt * Point3::new(x, y, 0.0))
+                .collect()
+        };
+        for (a, b) in [(2e-3, 2e-3), (4e-3, 1e-3)] {
+            let radius = pca3(patch(a, b)).unwrap().equivalent_radius_m();
+            assert!((radius - 2e-3).abs() < 2e-5, "{a} × {b}: {radius}");
+        }
+    }
 
     #[test]
     fn line_along_a_tilted_axis() {

@@ -26,6 +26,7 @@ pub mod overlay;
 
 use crate::cluster::{Cluster, ClusterInput};
 use crate::dbscan::{AnchorLabels, DbscanError, DbscanParams, dbscan};
+use crate::pca::pca3;
 use crate::saddle::{self, DeformationField, PieceJoin};
 use crate::sensor::{Calibration, DirectionMap, SensorError};
 use nalgebra::{Point3, Vector3};
@@ -470,7 +471,7 @@ impl Perceiver {
             }
         }
         // The field is gathered only when there are pieces to join; a cluster is at least the
-        // threshold deep, so no saddle below ratio · threshold can join two.
+        // threshold deep, so no saddle below min_ratio · threshold can join two.
         if let Some(rule) = &self.config.join_pieces
             && members.len() >= 2
         {
@@ -528,8 +529,14 @@ impl Perceiver {
             .map(|points| points.iter().map(|&i| input.deformation[i as usize]).fold(f32::NEG_INFINITY, f32::max))
             .collect();
         let saddles = saddle::saddles(field, &seeds, members.len(), SADDLE_POOL_PX);
-        let points = |k: usize| -> Vec<Point3<f32>> { members[k].iter().map(|&i| input.points[i as usize]).collect() };
-        let group = saddle::groups(&saddles, &depths, rule, |a, b| saddle::nearest_distance_m(&points(a), &points(b)));
+        let points: Vec<Vec<Point3<f32>>> =
+            members.iter().map(|m| m.iter().map(|&i| input.points[i as usize]).collect()).collect();
+        let radii: Vec<f32> = points
+            .iter()
+            .map(|p| pca3(p.iter().map(|q| q.cast::<f64>())).map_or(0.0, |pca| pca.equivalent_radius_m() as f32))
+            .collect();
+        let gap = |a: usize, b: usize| saddle::nearest_distance_m(&points[a], &points[b]);
+        let group = saddle::groups(&saddles, &depths, &radii, rule, gap);
         let mut joined: Vec<Vec<u32>> = vec![Vec::new(); members.len()];
         for (k, points) in members.into_iter().enumerate() {
             joined[group[k]].extend(points);

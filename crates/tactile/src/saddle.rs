@@ -9,25 +9,29 @@
 //! deformation field δ: the highest level at which a path of pixels joins the two clusters, with δ
 //! above that level all along it (topographic prominence, applied to dents).
 //!
-//! How deep a saddle must be depends on the gap between the clusters. Outside a contact the gel
-//! falls off as Hertz's exterior displacement, about as 1/ρ of the distance from the contact's
-//! centre in contact radii (Johnson, *Contact Mechanics*, §3.4; pinch's renderer models it so),
-//! so two objects pressed a hair apart leave a deep col between them from their skirts alone,
-//! while a col as deep across a wide gap can only be an object's own body holding the gel down.
+//! How deep a saddle must be depends on how far apart the clusters lie, measured in contact
+//! radii. Outside a contact of radius a the gel falls off as Hertz's exterior displacement, a
+//! function of r/a that decays about as a/r (Johnson, *Contact Mechanics*, §3.4; pinch's
+//! renderer models it so): two objects pressed a hair apart leave a deep col between them from
+//! their skirts alone, and the wider the contacts, the farther their skirts reach. A col as deep
+//! across a gap of several radii can only be an object's own body holding the gel down.
 //! [`PieceJoin`] asks the saddle to exceed a ratio of the deeper cluster's depth that falls with
-//! the gap: 0.53 for clusters that touch, 0.03 less per millimetre, never under 0.40, and no
-//! join across 5 mm or more.
+//! the gap over the larger cluster's equivalent contact radius (from its PCA): 0.52 for clusters
+//! that touch, 0.12 less per radius of gap, never under 0.40, and no join across 5 mm or more.
 //!
 //! Those numbers were fitted to the rendered scenes of `tests/perception_render.rs` (1–4 objects
 //! whose contacts lie at least 2 mm apart), 500 of seed 2024 and 500 of seed 2025: 4605 cluster
-//! pairs, 634 of them pieces of one object. On seed 2024, saddles between pieces of one object
-//! lie at ≥ 0.51 of the deeper piece's depth for gaps under 1.5 mm and at 0.41–0.43 for gaps of
-//! 3.5–5 mm; between two objects they reach 0.47 below 2 mm and 0.39–0.45 at 3.5–5 mm. The rule
-//! counts 495 and 491 of those 500 scenes right, and 488 of 500 scenes of seed 2026, which no
-//! fit saw (97.6 %; DBSCAN alone 342). One ratio at every gap, 0.44 ([`PieceJoin::constant`]),
-//! counts 476 and 477 of the fitted sets right. What is left is mostly label 9, the 1/4"-28 screw
-//! whose 12.5 mm head holds its shank off the gel: its pieces' saddles, 0.41–0.43 of their depth
-//! at 2–4 mm, are as deep as some between two flat objects pressed deep.
+//! pairs, 634 of them pieces of one object. Where the two kinds of pair overlap, pieces of one
+//! object at 0.41–0.52 of the deeper piece's depth and two objects at 0.38–0.49, 1.5–5 mm apart,
+//! the contacts tell them apart: pieces of one object are the head, tip or wire of a screw or a
+//! clip, at most 3.7 mm in equivalent radius, and the two objects whose col is that deep are
+//! mostly flat (washers, nuts, tablets), 3.4–8.9 mm. The rule counts 498 and 497 of those 500
+//! scenes right, and 492 of 500 scenes of seed 2026, which no fit saw (98.4 %; DBSCAN alone
+//! 342). One ratio at every gap, 0.44 ([`PieceJoin::constant`]), counts 476 and 477 of the
+//! fitted sets right; a ratio falling with the gap in millimetres rather than radii, 495, 491
+//! and 488. What is left is mostly label 9, the 1/4"-28 screw whose 12.5 mm head holds its shank
+//! off the gel (its pieces' saddles lie at 0.41–0.43 of their depth), and two flat objects
+//! pressed deep side by side.
 //!
 //! The pairs are joined deepest saddle first, as a rising water level would merge the dents,
 //! and a joined group is measured as one: its depth is its deepest piece's, its gap to another
@@ -45,15 +49,16 @@ use nalgebra::{Point3, Vector3};
 use serde::{Deserialize, Serialize};
 
 /// When two clusters are pieces of one contact (module docs): their saddle exceeds
-/// [`PieceJoin::required_ratio`] of the gap between them, times the deeper one's depth.
-/// The defaults are the values measured in the module docs.
+/// [`PieceJoin::required_ratio`]`(gap, radius)` × the deeper one's depth. The defaults are the
+/// values measured in the module docs.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct PieceJoin {
     /// The ratio asked of clusters that touch (gap 0); in (0, 1].
     pub ratio_at_touch: f64,
-    /// How much the ratio falls per metre of gap, 1/m (35 /m is 0.035 per millimetre); ≥ 0.
-    pub ratio_drop_per_m: f64,
+    /// How much the ratio falls per contact radius of gap (the gap over the larger cluster's
+    /// equivalent contact radius, [`crate::pca::Pca3::equivalent_radius_m`]); ≥ 0.
+    pub ratio_drop_per_radius: f64,
     /// The ratio never falls below this; in (0, `ratio_at_touch`].
     pub min_ratio: f64,
     /// Clusters this far apart or farther are never joined, metres; > 0 (may be infinite).
@@ -62,20 +67,25 @@ pub struct PieceJoin {
 
 impl Default for PieceJoin {
     fn default() -> Self {
-        Self { ratio_at_touch: 0.53, ratio_drop_per_m: 30.0, min_ratio: 0.40, max_gap_m: 0.005 }
+        Self { ratio_at_touch: 0.52, ratio_drop_per_radius: 0.12, min_ratio: 0.40, max_gap_m: 0.005 }
     }
 }
 
 impl PieceJoin {
     /// One ratio at every gap: the rule of a single saddle ratio.
     pub fn constant(ratio: f64) -> Self {
-        Self { ratio_at_touch: ratio, ratio_drop_per_m: 0.0, min_ratio: ratio, max_gap_m: f64::INFINITY }
+        Self { ratio_at_touch: ratio, ratio_drop_per_radius: 0.0, min_ratio: ratio, max_gap_m: f64::INFINITY }
     }
 
     /// The fraction of the deeper cluster's depth that the saddle must exceed for clusters
-    /// `gap_m` apart; None where they are too far apart to join.
-    pub fn required_ratio(&self, gap_m: f64) -> Option<f64> {
-        (gap_m < self.max_gap_m).then(|| (self.ratio_at_touch - self.ratio_drop_per_m * gap_m).max(self.min_ratio))
+    /// `gap_m` apart, the larger of them `radius_m` in equivalent contact radius; None where
+    /// they are too far apart to join.
+    pub fn required_ratio(&self, gap_m: f64, radius_m: f64) -> Option<f64> {
+        if gap_m.is_nan() || gap_m >= self.max_gap_m {
+            return None;
+        }
+        let radii = gap_m / radius_m.max(f64::MIN_POSITIVE);
+        Some((self.ratio_at_touch - self.ratio_drop_per_radius * radii).max(self.min_ratio))
     }
 
     /// The first field out of its range, and what the range is.
@@ -83,8 +93,8 @@ impl PieceJoin {
         if !(self.ratio_at_touch > 0.0 && self.ratio_at_touch <= 1.0) {
             return Some(("ratio_at_touch", "must be in (0, 1] (a fraction of the deeper cluster's depth)"));
         }
-        if !(self.ratio_drop_per_m.is_finite() && self.ratio_drop_per_m >= 0.0) {
-            return Some(("ratio_drop_per_m", "must be finite and ≥ 0 (per metre of gap)"));
+        if !(self.ratio_drop_per_radius.is_finite() && self.ratio_drop_per_radius >= 0.0) {
+            return Some(("ratio_drop_per_radius", "must be finite and ≥ 0 (per contact radius of gap)"));
         }
         if !(self.min_ratio > 0.0 && self.min_ratio <= self.ratio_at_touch) {
             return Some(("min_ratio", "must be in (0, ratio_at_touch]"));
@@ -114,7 +124,8 @@ pub(crate) struct DeformationField {
 /// visits the field in the order of depth, not of memory, and 1/pool² of the pixels keeps its
 /// working set in cache. On the rendered presses of `pinch bench perception`, the p95 frame took
 /// 15.8 ms with single pixels, 4.6–6.4 ms with 2 × 2 blocks and 3.5 ms with 4 × 4; on the 500
-/// scenes of `tests/perception_render.rs` they counted 479, 476 and 471 right. A 2 × 2 block of
+/// scenes of `tests/perception_render.rs` they counted 479, 476 and 471 right (with one saddle
+/// ratio, 0.44, for every pair, as the join was then). A 2 × 2 block of
 /// the DenseTact's 640 × 640 pixels, about 0.1 mm across, raises a saddle only by what δ changes
 /// within it, and joins no two contacts that lie farther apart than a block.
 pub(crate) fn saddles(field: &DeformationField, seeds: &[(u32, usize)], cluster_count: usize, pool: usize) -> Vec<f32> {
@@ -234,12 +245,17 @@ const LEVEL_STEP_M: f32 = 1e-5;
 
 /// Groups the clusters (each cluster's group, numbered by its lowest-indexed cluster): the
 /// pairs are taken deepest saddle first, as the regions of a rising water level would meet, and
-/// two groups join when their saddle passes `rule` for the deeper of their depths and the gap
-/// between their nearest clusters. `gap_m(a, b)` measures clusters a and b; it is asked only for
-/// pairs whose saddle could pass at any gap.
+/// two groups join when their saddle passes `rule` for the deepest and widest of their clusters
+/// (`depths_m`, `radii_m`: equivalent contact radii) and the gap between their nearest clusters.
+/// `gap_m(a, b)` measures clusters a and b; it is asked only for pairs whose saddle could pass
+/// at some gap. A pair refused is not asked again: a join only deepens, widens and brings
+/// groups closer, which asks more of a saddle, except that a pair refused for lying
+/// `max_gap_m` apart is not retried when a join brings its groups nearer (later, shallower
+/// pairs of the same groups are).
 pub(crate) fn groups(
     saddle: &[f32],
     depths_m: &[f32],
+    radii_m: &[f32],
     rule: &PieceJoin,
     mut gap_m: impl FnMut(usize, usize) -> f32,
 ) -> Vec<usize> {
@@ -272,7 +288,9 @@ pub(crate) fn groups(
                 gap = gap.min(*at);
             }
         }
-        if rule.required_ratio(f64::from(gap)).is_some_and(|ratio| f64::from(level) > ratio * f64::from(depth)) {
+        let radius = xs.iter().chain(&ys).map(|&k| radii_m[k]).fold(0.0, f32::max);
+        let ratio = rule.required_ratio(f64::from(gap), f64::from(radius));
+        if ratio.is_some_and(|ratio| f64::from(level) > ratio * f64::from(depth)) {
             let (keep, gone) = (ga.min(gb), ga.max(gb));
             group.iter_mut().filter(|g| **g == gone).for_each(|g| *g = keep);
         }
@@ -282,7 +300,8 @@ pub(crate) fn groups(
 
 /// The smallest distance between a point of `a` and one of `b`, metres (∞ when either is empty).
 /// Both are ordered along the line between their centroids and visited from their facing ends;
-/// a pair is measured only while that line's projections alone cannot rule it out. Exact, and
+/// a pair is measured only while that line's projections alone cannot rule it out. Exact (up to
+/// f32 rounding in the projections), and
 /// for two clusters side by side it measures little more than their facing rims. (A k-d tree
 /// crate would do as well; the clusters are at most a few thousand points.)
 pub(crate) fn nearest_distance_m(a: &[Point3<f32>], b: &[Point3<f32>]) -> f32 {
@@ -384,8 +403,16 @@ mod tests {
         let s = saddles(&row(&TWO_DENTS_AND_A_THIRD_MM), &THEIR_SEEDS, 3, 1);
         let depths = [4.0e-3, 5.0e-3, 3.6e-3];
         let apart = |_: usize, _: usize| 1e-3;
-        assert_eq!(groups(&s, &depths, &PieceJoin::constant(0.44), apart), [0, 0, 2], "2.5 mm > 0.44 · 5 mm");
-        assert_eq!(groups(&s, &depths, &PieceJoin::constant(0.55), apart), [0, 1, 2], "2.5 mm < 0.55 · 5 mm");
+        assert_eq!(
+            groups(&s, &depths, &[2e-3; 3], &PieceJoin::constant(0.44), apart),
+            [0, 0, 2],
+            "2.5 mm > 0.44 · 5 mm"
+        );
+        assert_eq!(
+            groups(&s, &depths, &[2e-3; 3], &PieceJoin::constant(0.55), apart),
+            [0, 1, 2],
+            "2.5 mm < 0.55 · 5 mm"
+        );
     }
 
     #[test]
@@ -406,34 +433,41 @@ mod tests {
         assert!((s[1] - 3.2e-3).abs() < 1e-9, "{s:?}");
         assert!((s[3 + 2] - 3.0e-3).abs() < 1e-9, "{s:?}");
         let (rule, apart) = (PieceJoin::constant(0.7), |_: usize, _: usize| 1e-3);
-        assert_eq!(groups(&s, &[3.2e-3, 3.2e-3, 4.0e-3], &rule, apart), [0, 0, 0]);
+        assert_eq!(groups(&s, &[3.2e-3, 3.2e-3, 4.0e-3], &[2e-3; 3], &rule, apart), [0, 0, 0]);
         // 0 and 2 never meet, but each joins 1.
         let chain = [0.0, 3e-3, 0.0, 0.0, 0.0, 3e-3, 0.0, 0.0, 0.0];
         let half = PieceJoin::constant(0.5);
-        assert_eq!(groups(&chain, &[4e-3; 3], &half, apart), [0, 0, 0], "0–1 and 1–2 join, so 0–2 too");
-        assert_eq!(groups(&[0.0; 9], &[-1e-3; 3], &half, apart), [0, 1, 2], "no saddle joins nothing");
+        assert_eq!(groups(&chain, &[4e-3; 3], &[2e-3; 3], &half, apart), [0, 0, 0], "0–1 and 1–2 join, so 0–2 too");
+        assert_eq!(groups(&[0.0; 9], &[-1e-3; 3], &[2e-3; 3], &half, apart), [0, 1, 2], "no saddle joins nothing");
     }
 
     #[test]
     fn the_ratio_asked_falls_with_the_gap_and_ends_at_the_widest_gap() {
         let rule = PieceJoin::default();
-        let at = |mm: f64| rule.required_ratio(mm * 1e-3);
-        assert!((at(0.0).unwrap() - 0.53).abs() < 1e-12);
-        assert!((at(2.0).unwrap() - 0.47).abs() < 1e-12);
+        let at = |mm: f64| rule.required_ratio(mm * 1e-3, 4e-3);
+        assert!((at(0.0).unwrap() - 0.52).abs() < 1e-12);
+        assert!((at(2.0).unwrap() - 0.46).abs() < 1e-12, "half a contact radius apart");
         assert_eq!(at(4.5), Some(0.40), "never below min_ratio");
         assert_eq!(at(5.0), None, "5 mm apart: never one contact");
-        // A 2.2 mm saddle under 4.5 mm dents: 0.49 of the depth, enough 3 mm apart (0.44
-        // asked), not 1 mm apart (0.50 asked).
-        let s = [0.0, 2.2e-3, 0.0, 0.0];
-        assert_eq!(groups(&s, &[4.5e-3; 2], &rule, |_, _| 3e-3), [0, 0]);
-        assert_eq!(groups(&s, &[4.5e-3; 2], &rule, |_, _| 1e-3), [0, 1]);
+        // A 2.15 mm saddle under 4.5 mm dents of 4 mm radius: 0.478 of the depth, enough 3 mm
+        // apart (0.43 asked), not 1 mm apart (0.49 asked).
+        let s = [0.0, 2.15e-3, 0.0, 0.0];
+        let wide = [4e-3; 2];
+        assert_eq!(groups(&s, &[4.5e-3; 2], &wide, &rule, |_, _| 3e-3), [0, 0]);
+        assert_eq!(groups(&s, &[4.5e-3; 2], &wide, &rule, |_, _| 1e-3), [0, 1]);
+        // 2 mm under them, 3 mm apart: pieces of 1 mm radius join (0.40 asked), contacts of
+        // 6 mm radius, whose skirts reach farther, do not (0.46 asked).
+        let s = [0.0, 2.0e-3, 0.0, 0.0];
+        assert_eq!(groups(&s, &[4.5e-3; 2], &[1e-3; 2], &rule, |_, _| 3e-3), [0, 0]);
+        assert_eq!(groups(&s, &[4.5e-3; 2], &[6e-3; 2], &rule, |_, _| 3e-3), [0, 1]);
     }
 
     #[test]
     fn a_joined_group_meets_others_at_its_nearest_piece_and_deepest_depth() {
         // Clusters 0 and 1 are pieces (2.5 mm saddle, 1 mm apart); 2 meets both at 2.4 mm
-        // through them. 2 lies 4 mm from 0, where 2.4 mm would pass (0.41 · 5.4 mm = 2.21 mm),
-        // but 1 mm from 1, where the rule asks 0.50 · 5.4 mm = 2.7 mm: 2 stays apart.
+        // through them. 2 lies 4 mm from 0, where 2.4 mm would pass (0.40 · 5.4 mm = 2.16 mm),
+        // but 1 mm from 1, where the rule asks 0.46 · 5.4 mm = 2.48 mm (contacts of 2 mm
+        // radius): 2 stays apart.
         let n = 3;
         let mut s = vec![0.0; n * n];
         (s[1], s[2], s[n + 2]) = (2.5e-3, 2.4e-3, 2.4e-3);
@@ -443,9 +477,9 @@ mod tests {
             _ => 1e-3,
         };
         let depths = [3.9e-3, 3.8e-3, 5.4e-3];
-        assert_eq!(groups(&s, &depths, &PieceJoin::default(), gaps), [0, 0, 2]);
+        assert_eq!(groups(&s, &depths, &[2e-3; 3], &PieceJoin::default(), gaps), [0, 0, 2]);
         let far = |a: usize, b: usize| if (a, b) == (0, 1) { 1e-3 } else { 4e-3 };
-        assert_eq!(groups(&s, &depths, &PieceJoin::default(), far), [0, 0, 0], "4 mm from both: joins");
+        assert_eq!(groups(&s, &depths, &[2e-3; 3], &PieceJoin::default(), far), [0, 0, 0], "4 mm from both: joins");
     }
 
     #[test]
@@ -470,12 +504,12 @@ mod tests {
     fn bad_rules_name_their_field() {
         let bad = [
             PieceJoin { ratio_at_touch: 1.5, ..PieceJoin::default() },
-            PieceJoin { ratio_drop_per_m: -1.0, ..PieceJoin::default() },
+            PieceJoin { ratio_drop_per_radius: -1.0, ..PieceJoin::default() },
             PieceJoin { min_ratio: 0.6, ..PieceJoin::default() },
             PieceJoin { max_gap_m: f64::NAN, ..PieceJoin::default() },
         ];
         let names: Vec<_> = bad.iter().map(|r| r.invalid_field().unwrap().0).collect();
-        assert_eq!(names, ["ratio_at_touch", "ratio_drop_per_m", "min_ratio", "max_gap_m"]);
+        assert_eq!(names, ["ratio_at_touch", "ratio_drop_per_radius", "min_ratio", "max_gap_m"]);
         assert_eq!(PieceJoin::default().invalid_field(), None);
         assert_eq!(PieceJoin::constant(0.44).invalid_field(), None);
     }

@@ -378,7 +378,7 @@ fn the_saddle_option_joins_pieces_pressed_together_and_keeps_objects_apart() {
     let bridged = two_pieces(&c, Some(2.5));
     assert_eq!(count(&bridged, &PerceptionConfig::default()), 2, "the paper's DBSCAN sees two pieces");
     let joined = perceive(&bridged, &c, &joining).unwrap();
-    assert_eq!(joined.clusters.len(), 1, "a 2.5 mm saddle is deeper than the 0.53 · 4 mm asked at any gap");
+    assert_eq!(joined.clusters.len(), 1, "a 2.5 mm saddle is deeper than the 0.52 · 4 mm asked at any gap");
     assert_eq!(joined.dbscan_cluster_count, 2);
     let midway = dir(30.0, 30.0).cast::<f32>();
     let centre = joined.clusters[0].centroid_m.coords.cast::<f32>().normalize();
@@ -404,6 +404,8 @@ fn the_saddle_option_joins_pieces_pressed_together_and_keeps_objects_apart() {
     }
     let toml = PerceptionConfig::from_toml_str("[join_pieces]\nmax_gap_m = 0.004\n", "test").unwrap();
     assert_eq!(toml.join_pieces, Some(PieceJoin { max_gap_m: 0.004, ..PieceJoin::default() }));
+    let empty = PerceptionConfig::from_toml_str("[join_pieces]\n", "test").unwrap();
+    assert_eq!(empty.join_pieces, Some(PieceJoin::default()), "an empty table takes the measured rule");
     let err = PerceptionConfig::from_toml_str("[join_pieces]\nratio = 0.4\n", "test").unwrap_err();
-    assert!(err.to_string().contains("ratio"), "{err}");
+    assert!(err.to_string().contains("unknown field `ratio`"), "{err}");
 }
