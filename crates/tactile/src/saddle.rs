@@ -301,9 +301,9 @@ pub(crate) fn groups(
 /// The smallest distance between a point of `a` and one of `b`, metres (∞ when either is empty).
 /// Both are ordered along the line between their centroids and visited from their facing ends;
 /// a pair is measured only while that line's projections alone cannot rule it out. Exact (up to
-/// f32 rounding in the projections), and
-/// for two clusters side by side it measures little more than their facing rims. (A k-d tree
-/// crate would do as well; the clusters are at most a few thousand points.)
+/// f32 rounding in the projections), and for two clusters side by side it measures little more
+/// than their facing rims. (A k-d tree crate would do as well; the clusters are at most a few
+/// thousand points.)
 pub(crate) fn nearest_distance_m(a: &[Point3<f32>], b: &[Point3<f32>]) -> f32 {
     let centroid =
         |points: &[Point3<f32>]| points.iter().fold(Vector3::zeros(), |s, p| s + p.coords) / points.len() as f32;
