@@ -29,6 +29,7 @@
 //! most of the time, is also compiled for AVX2 and chosen at run time (`multiversion`); it does
 //! the same f64 arithmetic on four lanes instead of two.
 
+use crate::disjoint_sets::DisjointSets;
 use nalgebra::Point3;
 use serde::{Deserialize, Serialize};
 use std::ops::Range;
@@ -702,43 +703,6 @@ fn counting_sort(
     start.rotate_right(1);
     start[0] = 0;
     (sorted, start)
-}
-
-/// Union-find with path halving and union by size.
-struct DisjointSets {
-    parent: Vec<u32>,
-    size: Vec<u32>,
-}
-
-impl DisjointSets {
-    fn new(n: usize) -> Self {
-        Self { parent: (0..n as u32).collect(), size: vec![1; n] }
-    }
-
-    fn find(&mut self, mut x: usize) -> usize {
-        while self.parent[x] as usize != x {
-            let grandparent = self.parent[self.parent[x] as usize];
-            self.parent[x] = grandparent;
-            x = grandparent as usize;
-        }
-        x
-    }
-
-    fn same(&mut self, a: usize, b: usize) -> bool {
-        self.find(a) == self.find(b)
-    }
-
-    fn union(&mut self, a: usize, b: usize) {
-        let (mut ra, mut rb) = (self.find(a), self.find(b));
-        if ra == rb {
-            return;
-        }
-        if self.size[ra] < self.size[rb] {
-            std::mem::swap(&mut ra, &mut rb);
-        }
-        self.parent[rb] = ra as u32;
-        self.size[ra] += self.size[rb];
-    }
 }
 
 /// The textbook algorithm (all eps-neighbourhoods by brute force, then scikit-learn's expansion

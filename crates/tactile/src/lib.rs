@@ -7,6 +7,7 @@
 pub mod cloud_io;
 pub mod cluster;
 pub mod dbscan;
+mod disjoint_sets;
 pub mod pca;
 pub mod perceive;
 pub mod saddle;

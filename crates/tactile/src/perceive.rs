@@ -529,6 +529,10 @@ impl Perceiver {
             .map(|points| points.iter().map(|&i| input.deformation[i as usize]).fold(f32::NEG_INFINITY, f32::max))
             .collect();
         let saddles = saddle::saddles(field, &seeds, members.len(), SADDLE_POOL_PX);
+        if saddles.iter().all(|&s| s == 0.0) {
+            // No two clusters meet above the floor: nothing to measure or join.
+            return members;
+        }
         let points: Vec<Vec<Point3<f32>>> =
             members.iter().map(|m| m.iter().map(|&i| input.points[i as usize]).collect()).collect();
         let radii: Vec<f32> = points

@@ -45,6 +45,7 @@
 //! project to (a sparse cloud leaves holes, which lower saddles and so join less). Gaps are the
 //! nearest distance between the clusters' sampled points in the fingertip frame.
 
+use crate::disjoint_sets::DisjointSets;
 use nalgebra::{Point3, Vector3};
 use serde::{Deserialize, Serialize};
 
@@ -174,12 +175,13 @@ pub(crate) fn saddles(field: &DeformationField, seeds: &[(u32, usize)], cluster_
                     meet(&mut saddle, cluster_count, i, j, level);
                 }
             }
-            let (root, child) = sets.union(a, b);
-            let moved = std::mem::take(&mut clusters_at[child]);
-            if !moved.is_empty() {
-                clusters_at[root].extend(moved);
-                clusters_at[root].sort_unstable();
-                clusters_at[root].dedup();
+            if let Some((root, child)) = sets.union(a, b) {
+                let moved = std::mem::take(&mut clusters_at[child]);
+                if !moved.is_empty() {
+                    clusters_at[root].extend(moved);
+                    clusters_at[root].sort_unstable();
+                    clusters_at[root].dedup();
+                }
             }
         }
     }
@@ -343,36 +345,6 @@ fn grid_neighbours(pixel: usize, width: usize, height: usize) -> impl Iterator<I
     ]
     .into_iter()
     .flatten()
-}
-
-/// Union–find with path halving and union by size.
-struct DisjointSets {
-    parent: Vec<usize>,
-    size: Vec<usize>,
-}
-
-impl DisjointSets {
-    fn new(n: usize) -> Self {
-        Self { parent: (0..n).collect(), size: vec![1; n] }
-    }
-
-    fn find(&mut self, mut x: usize) -> usize {
-        while self.parent[x] != x {
-            self.parent[x] = self.parent[self.parent[x]];
-            x = self.parent[x];
-        }
-        x
-    }
-
-    /// Joins two roots; returns (new root, the root that was joined to it).
-    fn union(&mut self, a: usize, b: usize) -> (usize, usize) {
-        let (root, child) = if self.size[a] >= self.size[b] { (a, b) } else { (b, a) };
-        if root != child {
-            self.parent[child] = root;
-            self.size[root] += self.size[child];
-        }
-        (root, child)
-    }
 }
 
 #[cfg(test)]

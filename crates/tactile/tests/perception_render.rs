@@ -201,32 +201,33 @@ fn match_clusters(p: &Perception, mask: &[u8], count: usize) -> Vec<Option<usize
         .collect()
 }
 
-/// What perception made of one scene.
+/// How one perception of a scene compares with its ground truth.
+#[derive(Default)]
+struct Judged {
+    /// What perception counted instead, when the cluster count was wrong.
+    failure: Option<String>,
+    /// Centroid errors of the matched objects, and whether each object deformed in one piece
+    /// (only when the count was right).
+    centroid_errors_mm: Vec<(f64, bool)>,
+    /// (label, degrees) for a single elongated object counted right.
+    axis_errors_deg: Vec<(u8, f64)>,
+}
+
+impl Judged {
+    fn right_count(&self) -> bool {
+        self.failure.is_none()
+    }
+}
+
+/// What perception made of one scene: with the paper's DBSCAN, and with the pieces of a contact
+/// joined (`join_pieces`).
 #[derive(Default)]
 struct CaseOutcome {
     rejected_scenes: usize,
     one_piece: bool,
     single_elongated: bool,
-    /// Centroid errors of the matched objects, and whether each object deformed in one piece.
-    centroid_errors_mm: Vec<(f64, bool)>,
-    /// (label, degrees) for a single elongated object.
-    axis_errors_deg: Vec<(u8, f64)>,
-    /// What perception counted instead, when the cluster count was wrong.
-    failure: Option<String>,
-    /// Perception with the pieces of a contact joined (`join_pieces`): whether it counted
-    /// right, and its centroid errors when it did.
-    joined_right_count: bool,
-    joined_centroid_errors_mm: Vec<f64>,
-    /// (label, degrees) for a single elongated object, joined.
-    joined_axis_errors_deg: Vec<(u8, f64)>,
-    /// What the joined perception counted instead, when it was wrong.
-    joined_failure: Option<String>,
-}
-
-impl CaseOutcome {
-    fn right_count(&self) -> bool {
-        self.failure.is_none()
-    }
+    paper: Judged,
+    joined: Judged,
 }
 
 /// Scene `case` (its own seeded random stream, so that cases run in parallel and still give the
@@ -260,52 +261,59 @@ fn run_case(
         })
         .collect();
     outcome.one_piece = pieces.iter().all(|&n| n == 1);
-    let truth_centre = |k: usize| {
-        let truth = gel_points(scene.render.depth.r_m(), map, |i| owner[i] as usize == k + 1);
+    outcome.single_elongated = count == 1 && ELONGATED.contains(&scene.objects[0].label);
+    let truth =
+        Truth { scene: &scene, map, owner: &owner, pieces: &pieces, single_elongated: outcome.single_elongated };
+    outcome.paper = truth.judge(&p, case);
+    outcome.joined = truth.judge(&joining.perceive_depth(&scene.render.depth).unwrap(), case);
+    outcome
+}
+
+/// A scene's ground truth, to judge perceptions of it by.
+struct Truth<'a> {
+    scene: &'a Scene,
+    map: &'a DirectionMap,
+    /// Which object deformed each pixel ([`deformed_owner`]).
+    owner: &'a [u8],
+    /// In how many pieces each object's deformed region lies.
+    pieces: &'a [usize],
+    single_elongated: bool,
+}
+
+impl Truth<'_> {
+    /// The centroid of the gel points object `k` deformed.
+    fn centre(&self, k: usize) -> Option<Vector3<f64>> {
+        let truth = gel_points(self.scene.render.depth.r_m(), self.map, |i| self.owner[i] as usize == k + 1);
         let sum = truth.iter().fold(Vector3::zeros(), |s, q| s + q.coords.cast::<f64>());
         (!truth.is_empty()).then(|| sum / truth.len() as f64)
-    };
-    let joined = joining.perceive_depth(&scene.render.depth).unwrap();
-    outcome.joined_right_count = joined.clusters.len() == count;
-    outcome.single_elongated = count == 1 && ELONGATED.contains(&scene.objects[0].label);
-    if outcome.joined_right_count {
-        for (k, matched) in match_clusters(&joined, &scene.render.mask, count).iter().enumerate() {
-            if let (Some(c), Some(centre)) = (matched, truth_centre(k)) {
-                outcome.joined_centroid_errors_mm.push((joined.clusters[*c].centroid_m.coords - centre).norm() * 1e3);
+    }
+
+    fn judge(&self, p: &Perception, case: usize) -> Judged {
+        let count = self.scene.objects.len();
+        let mut judged = Judged::default();
+        if p.clusters.len() != count {
+            let labels: Vec<u8> = self.scene.objects.iter().map(|o| o.label).collect();
+            let sizes: Vec<usize> = p.clusters.iter().map(|c| c.point_count()).collect();
+            let in_pieces = self.pieces.iter().any(|&n| n > 1);
+            judged.failure = Some(format!(
+                "case {case}: objects {labels:?}, {} clusters {sizes:?} of {} DBSCAN{}",
+                p.clusters.len(),
+                p.dbscan_cluster_count,
+                if in_pieces { " (an object deformed in pieces)" } else { "" }
+            ));
+            return judged;
+        }
+        for (k, matched) in match_clusters(p, &self.scene.render.mask, count).iter().enumerate() {
+            let (Some(c), Some(centre)) = (matched, self.centre(k)) else { continue };
+            let cluster = &p.clusters[*c];
+            judged.centroid_errors_mm.push(((cluster.centroid_m.coords - centre).norm() * 1e3, self.pieces[k] == 1));
+            if self.single_elongated {
+                let object = &self.scene.objects[k];
+                judged.axis_errors_deg.push((object.label, axis_error_deg(cluster, object)));
             }
         }
-        if outcome.single_elongated {
-            let error = axis_error_deg(&joined.clusters[0], &scene.objects[0]);
-            outcome.joined_axis_errors_deg.push((scene.objects[0].label, error));
-        }
-    } else {
-        let labels: Vec<u8> = scene.objects.iter().map(|o| o.label).collect();
-        outcome.joined_failure = Some(format!(
-            "case {case}: objects {labels:?}, {} joined clusters of {} DBSCAN",
-            joined.clusters.len(),
-            joined.dbscan_cluster_count
-        ));
+        judged
     }
-    if p.clusters.len() != count {
-        let labels: Vec<u8> = scene.objects.iter().map(|o| o.label).collect();
-        let sizes: Vec<usize> = p.clusters.iter().map(|c| c.point_count()).collect();
-        outcome.failure = Some(format!(
-            "case {case}: objects {labels:?}, {} clusters {sizes:?}, {} DBSCAN{}",
-            p.clusters.len(),
-            p.dbscan_cluster_count,
-            if outcome.one_piece { "" } else { " (an object deformed in pieces)" }
-        ));
-        return outcome;
-    }
-    for (k, matched) in match_clusters(&p, &scene.render.mask, count).iter().enumerate() {
-        let (Some(c), Some(centre)) = (matched, truth_centre(k)) else { continue };
-        let cluster = &p.clusters[*c];
-        outcome.centroid_errors_mm.push(((cluster.centroid_m.coords - centre).norm() * 1e3, pieces[k] == 1));
-        if outcome.single_elongated {
-            outcome.axis_errors_deg.push((scene.objects[k].label, axis_error_deg(cluster, &scene.objects[k])));
-        }
-    }
-    outcome
 }
 
 /// The angle between a cluster's long axis and the object's, both in the gel's tangent plane at
@@ -330,15 +338,16 @@ fn rendered_presses_are_counted_located_and_oriented() {
     let outcomes: Vec<CaseOutcome> =
         (0..cases).into_par_iter().map(|case| run_case(&calib, &map, [&perceiver, &joining], seed, case)).collect();
     let tally = |f: fn(&CaseOutcome) -> bool| outcomes.iter().filter(|o| f(o)).count();
-    let right_count = tally(CaseOutcome::right_count);
+    let right_count = tally(|o| o.paper.right_count());
     let one_piece_scenes = tally(|o| o.one_piece);
-    let right_one_piece = tally(|o| o.right_count() && o.one_piece);
+    let right_one_piece = tally(|o| o.paper.right_count() && o.one_piece);
     let single_elongated = tally(|o| o.single_elongated);
     let rejected: usize = outcomes.iter().map(|o| o.rejected_scenes).sum();
-    let mut errors_mm: Vec<f64> = outcomes.iter().flat_map(|o| &o.centroid_errors_mm).map(|e| e.0).collect();
+    let mut errors_mm: Vec<f64> = outcomes.iter().flat_map(|o| &o.paper.centroid_errors_mm).map(|e| e.0).collect();
     let one_piece_errors_mm: Vec<f64> =
-        outcomes.iter().flat_map(|o| &o.centroid_errors_mm).filter(|e| e.1).map(|e| e.0).collect();
-    let axis_errors_deg: Vec<(u8, f64)> = outcomes.iter().flat_map(|o| o.axis_errors_deg.iter().copied()).collect();
+        outcomes.iter().flat_map(|o| &o.paper.centroid_errors_mm).filter(|e| e.1).map(|e| e.0).collect();
+    let axis_errors_deg: Vec<(u8, f64)> =
+        outcomes.iter().flat_map(|o| o.paper.axis_errors_deg.iter().copied()).collect();
     errors_mm.sort_by(f64::total_cmp);
     let quantile = |q: f64| errors_mm[((q * (errors_mm.len() - 1) as f64).round() as usize).min(errors_mm.len() - 1)];
     let within_half = |errors: &[f64]| errors.iter().filter(|&&e| e <= 0.5).count() as f64 / errors.len().max(1) as f64;
@@ -361,13 +370,12 @@ fn rendered_presses_are_counted_located_and_oriented() {
         one_piece_errors_mm.len(),
         axis_errors_deg.len()
     );
-    let joined_right = tally(|o| o.joined_right_count);
-    let joined_errors_mm: Vec<f64> =
-        outcomes.iter().flat_map(|o| o.joined_centroid_errors_mm.iter().copied()).collect();
+    let joined_right = tally(|o| o.joined.right_count());
+    let joined_errors_mm: Vec<f64> = outcomes.iter().flat_map(|o| &o.joined.centroid_errors_mm).map(|e| e.0).collect();
     let joined_within_half_mm = within_half(&joined_errors_mm);
     let joined_max_mm = joined_errors_mm.iter().copied().fold(0.0, f64::max);
     let joined_axis_deg: Vec<(u8, f64)> =
-        outcomes.iter().flat_map(|o| o.joined_axis_errors_deg.iter().copied()).collect();
+        outcomes.iter().flat_map(|o| o.joined.axis_errors_deg.iter().copied()).collect();
     let joined_axis_max_deg = joined_axis_deg.iter().map(|a| a.1).fold(0.0, f64::max);
     eprintln!(
         "with the pieces of a contact joined (join_pieces, the measured rule): {joined_right}/{cases} right cluster counts, \
@@ -377,10 +385,10 @@ fn rendered_presses_are_counted_located_and_oriented() {
         joined_errors_mm.len(),
         joined_axis_deg.len()
     );
-    for f in outcomes.iter().filter_map(|o| o.joined_failure.as_ref()) {
+    for f in outcomes.iter().filter_map(|o| o.joined.failure.as_ref()) {
         eprintln!("  wrong count, joined: {f}");
     }
-    for f in outcomes.iter().filter_map(|o| o.failure.as_ref()) {
+    for f in outcomes.iter().filter_map(|o| o.paper.failure.as_ref()) {
         eprintln!("  wrong count: {f}");
     }
     eprintln!("  axis errors (label, degrees): {axis_errors_deg:?}");
