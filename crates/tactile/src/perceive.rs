@@ -40,7 +40,7 @@ use thiserror::Error;
 use wide::{f32x8, i8x16, i16x8, u8x16};
 
 /// The saddles of [`PerceptionConfig::join_pieces`] are found on blocks of this many
-/// pixels a side ([`crate::saddle::saddles`]).
+/// pixels a side ([`crate::saddle::DeformationField`]).
 const SADDLE_POOL_PX: usize = 2;
 
 /// How much deeper than the calibration's largest indentation a reading may be before it is
@@ -289,15 +289,19 @@ impl Perceiver {
         // The full reference, not the uniform radius: it is NaN outside the image circle, where
         // the scan checked nothing, so whatever a foreign image holds there stays out.
         let field = |floor: f32| {
-            let deformed = r.iter().zip(self.reference.r_m()).enumerate().map(|(i, (&r, &r0))| (i as u32, r0 - r));
-            self.deformation_field(deformed.filter(|&(_, delta)| delta > floor))
+            let mut field = self.deformation_field(floor);
+            for (v, (r, r0)) in r.chunks(width).zip(self.reference.r_m().chunks(width)).enumerate() {
+                field.add_row(v, r, r0);
+            }
+            field
         };
         self.finish(input, candidates.deformed.len(), field)
     }
 
-    fn deformation_field(&self, pixels: impl Iterator<Item = (u32, f32)>) -> DeformationField {
+    /// An empty field of this sensor's image, on blocks of [`SADDLE_POOL_PX`].
+    fn deformation_field(&self, floor_m: f32) -> DeformationField {
         let (width, height) = (self.calibration.width() as usize, self.calibration.height() as usize);
-        DeformationField { width, height, pixels: pixels.collect() }
+        DeformationField::new(width, height, SADDLE_POOL_PX, floor_m)
     }
 
     /// Perception of a point cloud in this sensor's fingertip frame. r = |p|; r₀ is the
@@ -329,11 +333,15 @@ impl Perceiver {
             source: chosen,
         };
         let field = |floor: f32| {
-            let deformed = projected.iter().zip(&r).filter_map(|(&(uv, r0), &r)| {
-                let delta = r0 - r;
-                (delta > floor).then(|| self.pixel_index(uv).map(|pixel| (pixel, delta))).flatten()
-            });
-            self.deformation_field(deformed)
+            let mut field = self.deformation_field(floor);
+            for (&(uv, r0), &r) in projected.iter().zip(&r) {
+                if r0 - r > floor
+                    && let Some(pixel) = self.pixel_index(uv)
+                {
+                    field.add(pixel, r0 - r);
+                }
+            }
+            field
         };
         self.finish(input, candidates.deformed.len(), field)
     }
@@ -470,13 +478,19 @@ impl Perceiver {
                 members[*k as usize].push(i as u32);
             }
         }
-        // The field is gathered only when there are pieces to join; a cluster is at least the
-        // threshold deep, so no saddle below min_ratio · threshold can join two.
         if let Some(rule) = &self.config.join_pieces
             && members.len() >= 2
         {
-            let field = field((rule.min_ratio * self.config.deformation_threshold_m) as f32);
-            members = self.join_pieces(members, &input, &field, rule);
+            let depths: Vec<f32> = members
+                .iter()
+                .map(|points| points.iter().map(|&i| input.deformation[i as usize]).fold(f32::NEG_INFINITY, f32::max))
+                .collect();
+            // Two clusters join only through a saddle above min_ratio × the deeper one's depth, so
+            // none below min_ratio × the second-shallowest depth can: the field stops there.
+            let mut sorted = depths.clone();
+            sorted.sort_by(f32::total_cmp);
+            let field = field((rule.min_ratio as f32 * sorted[1]).max(0.0));
+            members = self.join_pieces(members, &depths, &input, &field, rule);
         }
         // Largest first; a stable sort keeps DBSCAN's order among equal sizes.
         let mut ranked: Vec<usize> = (0..members.len()).collect();
@@ -514,6 +528,7 @@ impl Perceiver {
     fn join_pieces(
         &self,
         members: Vec<Vec<u32>>,
+        depths: &[f32],
         input: &SampledPoints,
         field: &DeformationField,
         rule: &PieceJoin,
@@ -524,11 +539,7 @@ impl Perceiver {
             .flat_map(|(k, points)| points.iter().map(move |&i| (i, k)))
             .filter_map(|(i, k)| self.pixel_index(input.pixels[i as usize]).map(|pixel| (pixel, k)))
             .collect();
-        let depths: Vec<f32> = members
-            .iter()
-            .map(|points| points.iter().map(|&i| input.deformation[i as usize]).fold(f32::NEG_INFINITY, f32::max))
-            .collect();
-        let saddles = saddle::saddles(field, &seeds, members.len(), SADDLE_POOL_PX);
+        let saddles = saddle::saddles(field, &seeds, members.len());
         if saddles.iter().all(|&s| s == 0.0) {
             // No two clusters meet above the floor: nothing to measure or join.
             return members;
@@ -540,7 +551,7 @@ impl Perceiver {
             .map(|p| pca3(p.iter().map(|q| q.cast::<f64>())).map_or(0.0, |pca| pca.equivalent_radius_m() as f32))
             .collect();
         let gap = |a: usize, b: usize| saddle::nearest_distance_m(&points[a], &points[b]);
-        let group = saddle::groups(&saddles, &depths, &radii, rule, gap);
+        let group = saddle::groups(&saddles, depths, &radii, rule, gap);
         let mut joined: Vec<Vec<u32>> = vec![Vec::new(); members.len()];
         for (k, points) in members.into_iter().enumerate() {
             joined[group[k]].extend(points);

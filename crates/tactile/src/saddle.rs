@@ -107,85 +107,164 @@ impl PieceJoin {
     }
 }
 
-/// δ on the sensor's pixel grid, for the pixels deformed by more than the lowest saddle that can
-/// join two clusters. A pixel may be listed twice (two cloud points on one ray): the deeper
-/// counts.
+/// δ on blocks of `pool` × `pool` sensor pixels (the blocks at the right and bottom edges may be
+/// smaller), each as deep as its deepest pixel, for the blocks deeper than a floor: the lowest
+/// saddle that could join two clusters.
+///
+/// Why blocks: the sweep of [`saddles`] visits the field in the order of depth, not of memory,
+/// and 1/pool² of the pixels keeps its working set in cache. On the rendered presses of
+/// `pinch bench perception` the p95 frame took 15.8 ms with single pixels, 4.6–6.4 ms with
+/// 2 × 2 blocks and 3.5 ms with 4 × 4 (before the field was built dense); on the 500 scenes of
+/// `tests/perception_render.rs` they counted 479, 476 and 471 right (with one saddle ratio,
+/// 0.44, for every pair, as the join was then). A 2 × 2 block of the DenseTact's 640 × 640
+/// pixels, about 0.1 mm across, raises a saddle only by what δ changes within it, and joins no
+/// two contacts that lie farther apart than a block.
 pub(crate) struct DeformationField {
-    pub width: usize,
-    pub height: usize,
-    /// (pixel index v·width + u, δ in metres).
-    pub pixels: Vec<(u32, f32)>,
+    /// Blocks per row, the border included: the blocks lie in a frame one block wide that is
+    /// never in the field, so that every block of the image has four neighbours.
+    stride: usize,
+    pool: usize,
+    image_width: usize,
+    floor_m: f32,
+    /// Each block's deepest δ above the floor, metres; −∞ where none is.
+    depth_m: Vec<f32>,
+}
+
+impl DeformationField {
+    /// An empty field over an image of `image_width` × `image_height` pixels.
+    pub fn new(image_width: usize, image_height: usize, pool: usize, floor_m: f32) -> Self {
+        let pool = pool.max(1);
+        let (width, height) = (image_width.div_ceil(pool), image_height.div_ceil(pool));
+        let stride = width + 2;
+        Self { stride, pool, image_width, floor_m, depth_m: vec![f32::NEG_INFINITY; stride * (height + 2)] }
+    }
+
+    /// The block of pixel index v·image_width + u.
+    fn block_of(&self, pixel: u32) -> usize {
+        let (u, v) = (pixel as usize % self.image_width, pixel as usize / self.image_width);
+        (v / self.pool + 1) * self.stride + u / self.pool + 1
+    }
+
+    /// Adds δ at a pixel (v·image_width + u); the deepest reading of a block counts, and none at
+    /// or below the floor (NaN neither).
+    pub fn add(&mut self, pixel: u32, delta_m: f32) {
+        if delta_m > self.floor_m {
+            let block = self.block_of(pixel);
+            self.depth_m[block] = self.depth_m[block].max(delta_m);
+        }
+    }
+
+    /// Adds image row `v` of δ = r₀ − r, one pixel per element of `r` and `r0`.
+    pub fn add_row(&mut self, v: usize, r: &[f32], r0: &[f32]) {
+        let row = &mut self.depth_m[(v / self.pool + 1) * self.stride + 1..][..self.stride - 2];
+        for (u, (r, r0)) in r.iter().zip(r0).enumerate() {
+            // Most pixels of a frame are dented less than the floor: for them this test is all.
+            let delta = r0 - r;
+            if delta > self.floor_m {
+                let block = &mut row[u / self.pool];
+                *block = block.max(delta);
+            }
+        }
+    }
 }
 
 /// For every pair of the `cluster_count` clusters, the saddle δ between them in metres, 0 where
-/// they never meet: an n × n matrix, row-major, of which only the entries (a, b) with a < b are
-/// set. `seeds` gives each cluster's pixels.
-///
-/// The sweep runs on blocks of `pool` × `pool` pixels, each as deep as its deepest pixel: it
-/// visits the field in the order of depth, not of memory, and 1/pool² of the pixels keeps its
-/// working set in cache. On the rendered presses of `pinch bench perception`, the p95 frame took
-/// 15.8 ms with single pixels, 4.6–6.4 ms with 2 × 2 blocks and 3.5 ms with 4 × 4; on the 500
-/// scenes of `tests/perception_render.rs` they counted 479, 476 and 471 right (with one saddle
-/// ratio, 0.44, for every pair, as the join was then). A 2 × 2 block of
-/// the DenseTact's 640 × 640 pixels, about 0.1 mm across, raises a saddle only by what δ changes
-/// within it, and joins no two contacts that lie farther apart than a block.
-pub(crate) fn saddles(field: &DeformationField, seeds: &[(u32, usize)], cluster_count: usize, pool: usize) -> Vec<f32> {
-    let (field, seeds) = &pooled(field, seeds, pool.max(1));
-    let order = deepest_first(&field.pixels);
-    // The dense pixel → slot table is one pass of the frame's size, cheaper than hashing every
-    // deformed pixel four times.
-    let mut slot_of = vec![u32::MAX; field.width * field.height];
-    for (slot, &(pixel, _)) in field.pixels.iter().enumerate() {
-        slot_of[pixel as usize] = slot as u32;
+/// they never meet above the field's floor: an n × n matrix, row-major, of which only the entries
+/// (a, b) with a < b are set. `seeds` gives each cluster's pixels (v·image_width + u).
+pub(crate) fn saddles(field: &DeformationField, seeds: &[(u32, usize)], cluster_count: usize) -> Vec<f32> {
+    let blocks: Vec<(u32, f32)> =
+        field.depth_m.iter().enumerate().filter(|(_, d)| d.is_finite()).map(|(b, &d)| (b as u32, d)).collect();
+    // A block's slot is its place in the sweep, so the blocks swept before it are the lower slots.
+    let swept: Vec<(u32, f32)> = deepest_first(&blocks).into_iter().map(|i| blocks[i]).collect();
+    // The dense block → slot table is one pass of the field's size, cheaper than hashing every
+    // deformed block four times.
+    let mut slot_of = vec![u32::MAX; field.depth_m.len()];
+    for (slot, &(block, _)) in swept.iter().enumerate() {
+        slot_of[block as usize] = slot as u32;
     }
-    let mut clusters_at: Vec<Vec<usize>> = vec![Vec::new(); field.pixels.len()];
+    // The clusters seeded in each region, a bit set per slot, kept up to date at the regions' roots.
+    let mut seeded = ClusterSets::new(swept.len(), cluster_count);
     for &(pixel, cluster) in seeds {
-        if let Some(&slot) = slot_of.get(pixel as usize).filter(|&&s| s != u32::MAX) {
-            clusters_at[slot as usize].push(cluster);
+        if let Some(&slot) = slot_of.get(field.block_of(pixel)).filter(|&&s| s != u32::MAX) {
+            seeded.insert(slot as usize, cluster);
         }
     }
-    clusters_at.iter_mut().for_each(|clusters| {
-        clusters.sort_unstable();
-        clusters.dedup();
-    });
-    let mut sets = DisjointSets::new(field.pixels.len());
-    let mut lit = vec![false; field.pixels.len()];
+    let mut sets = DisjointSets::new(swept.len());
     let mut saddle = vec![0f32; cluster_count * cluster_count];
-    for slot in order {
-        lit[slot] = true;
-        let (pixel, level) = field.pixels[slot];
+    let stride = field.stride;
+    for (slot, &(block, level)) in swept.iter().enumerate() {
         // Clusters seeded in one block (or, from a cloud, one pixel) meet at its own level.
-        let seeded = &clusters_at[slot];
-        for (k, &i) in seeded.iter().enumerate() {
-            for &j in &seeded[k + 1..] {
-                meet(&mut saddle, cluster_count, i, j, level);
-            }
-        }
-        for neighbour in grid_neighbours(pixel as usize, field.width, field.height) {
-            let other = slot_of[neighbour];
-            if other == u32::MAX || !lit[other as usize] {
+        seeded.for_each_pair(slot, slot, |i, j| meet(&mut saddle, cluster_count, i, j, level));
+        let block = block as usize;
+        for neighbour in [block - 1, block + 1, block - stride, block + stride] {
+            // Not in the field (u32::MAX), or not swept yet.
+            let other = slot_of[neighbour] as usize;
+            if other >= slot {
                 continue;
             }
-            let (a, b) = (sets.find(slot), sets.find(other as usize));
+            let (a, b) = (sets.find(slot), sets.find(other));
             if a == b {
                 continue;
             }
-            for &i in &clusters_at[a] {
-                for &j in &clusters_at[b] {
-                    meet(&mut saddle, cluster_count, i, j, level);
-                }
-            }
+            seeded.for_each_pair(a, b, |i, j| meet(&mut saddle, cluster_count, i, j, level));
             if let Some((root, child)) = sets.union(a, b) {
-                let moved = std::mem::take(&mut clusters_at[child]);
-                if !moved.is_empty() {
-                    clusters_at[root].extend(moved);
-                    clusters_at[root].sort_unstable();
-                    clusters_at[root].dedup();
-                }
+                seeded.absorb(root, child);
             }
         }
     }
     saddle
+}
+
+/// A set of cluster numbers per slot, as bits: `words` u64 per slot.
+struct ClusterSets {
+    words: usize,
+    bits: Vec<u64>,
+}
+
+impl ClusterSets {
+    fn new(slots: usize, cluster_count: usize) -> Self {
+        let words = cluster_count.div_ceil(64).max(1);
+        Self { words, bits: vec![0; slots * words] }
+    }
+
+    fn of(&self, slot: usize) -> &[u64] {
+        &self.bits[slot * self.words..][..self.words]
+    }
+
+    fn insert(&mut self, slot: usize, cluster: usize) {
+        self.bits[slot * self.words + cluster / 64] |= 1 << (cluster % 64);
+    }
+
+    /// Adds the clusters of `child` to `root`.
+    fn absorb(&mut self, root: usize, child: usize) {
+        for w in 0..self.words {
+            self.bits[root * self.words + w] |= self.bits[child * self.words + w];
+        }
+    }
+
+    /// Calls `f(i, j)` for every cluster i of slot `a` and j of slot `b`, i ≠ j (each unordered
+    /// pair of one slot twice, which [`meet`] takes as once).
+    fn for_each_pair(&self, a: usize, b: usize, mut f: impl FnMut(usize, usize)) {
+        let (xs, ys) = (self.of(a), self.of(b));
+        if xs.iter().all(|&w| w == 0) || ys.iter().all(|&w| w == 0) {
+            return;
+        }
+        for i in members(xs) {
+            for j in members(ys) {
+                if i != j {
+                    f(i, j);
+                }
+            }
+        }
+    }
+}
+
+/// The set bits of a bit set, ascending.
+fn members(words: &[u64]) -> impl Iterator<Item = usize> + '_ {
+    words.iter().enumerate().flat_map(|(w, &word)| {
+        std::iter::successors((word != 0).then_some(word), |&rest| Some(rest & (rest - 1)).filter(|&r| r != 0))
+            .map(move |rest| w * 64 + rest.trailing_zeros() as usize)
+    })
 }
 
 /// Records that clusters `i` and `j` meet at `level`, unless they met before: the sweep goes
@@ -196,24 +275,6 @@ fn meet(saddle: &mut [f32], cluster_count: usize, i: usize, j: usize, level: f32
     if lo != hi && *at == 0.0 {
         *at = level;
     }
-}
-
-/// The field and the seeds on blocks of `pool` × `pool` pixels (the blocks at the right and
-/// bottom edges may be smaller); a block is as deep as its deepest pixel.
-fn pooled(field: &DeformationField, seeds: &[(u32, usize)], pool: usize) -> (DeformationField, Vec<(u32, usize)>) {
-    let (width, height) = (field.width.div_ceil(pool), field.height.div_ceil(pool));
-    let block = |pixel: u32| {
-        let (u, v) = (pixel as usize % field.width, pixel as usize / field.width);
-        ((v / pool) * width + u / pool) as u32
-    };
-    let mut depth = vec![f32::NEG_INFINITY; width * height];
-    for &(pixel, delta) in &field.pixels {
-        let b = block(pixel) as usize;
-        depth[b] = depth[b].max(delta);
-    }
-    let pixels = depth.iter().enumerate().filter(|(_, d)| d.is_finite()).map(|(b, &d)| (b as u32, d)).collect();
-    let seeds = seeds.iter().map(|&(pixel, cluster)| (block(pixel), cluster)).collect();
-    (DeformationField { width, height, pixels }, seeds)
 }
 
 /// The pixels' order for the sweep: by δ in bins of [`LEVEL_STEP_M`], deepest first (a counting
@@ -301,11 +362,11 @@ pub(crate) fn groups(
 }
 
 /// The smallest distance between a point of `a` and one of `b`, metres (∞ when either is empty).
-/// Both are ordered along the line between their centroids and visited from their facing ends;
-/// a pair is measured only while that line's projections alone cannot rule it out. Exact (up to
-/// f32 rounding in the projections), and for two clusters side by side it measures little more
-/// than their facing rims. (A k-d tree crate would do as well; the clusters are at most a few
-/// thousand points.)
+/// Both are ordered along the line between their centroids, `a` is visited from its end facing
+/// `b`, and a pair is measured only while that line's projections alone cannot rule it out (a
+/// window of `b` found by binary search). Exact (up to f32 rounding in the projections), and for
+/// two clusters side by side it measures little more than their facing rims. (A k-d tree crate
+/// would do as well; the clusters are at most a few thousand points.)
 pub(crate) fn nearest_distance_m(a: &[Point3<f32>], b: &[Point3<f32>]) -> f32 {
     let centroid =
         |points: &[Point3<f32>]| points.iter().fold(Vector3::zeros(), |s, p| s + p.coords) / points.len() as f32;
@@ -315,17 +376,19 @@ pub(crate) fn nearest_distance_m(a: &[Point3<f32>], b: &[Point3<f32>]) -> f32 {
     let axis = (centroid(b) - centroid(a)).try_normalize(f32::EPSILON).unwrap_or_else(Vector3::x);
     let along = |points: &[Point3<f32>]| {
         let mut projected: Vec<(f32, usize)> = points.iter().map(|p| p.coords.dot(&axis)).zip(0..).collect();
-        projected.sort_by(|p, q| p.0.total_cmp(&q.0));
+        radsort::sort_by_key(&mut projected, |p| p.0);
         projected
     };
     let (from_a, from_b) = (along(a), along(b));
     let mut best = f32::INFINITY;
-    // a from its end nearest b, b from its end nearest a: |p − q| ≥ q·axis − p·axis.
+    // a from its end nearest b; |p − q| ≥ |q·axis − p·axis|, so only the points of b within
+    // `best` of p along the axis can be nearer.
     for &(pa, i) in from_a.iter().rev() {
         if from_b[0].0 - pa >= best {
             break;
         }
-        for &(qb, j) in &from_b {
+        let first = from_b.partition_point(|&(qb, _)| qb <= pa - best);
+        for &(qb, j) in &from_b[first..] {
             if qb - pa >= best {
                 break;
             }
@@ -335,26 +398,21 @@ pub(crate) fn nearest_distance_m(a: &[Point3<f32>], b: &[Point3<f32>]) -> f32 {
     best
 }
 
-fn grid_neighbours(pixel: usize, width: usize, height: usize) -> impl Iterator<Item = usize> {
-    let (u, v) = (pixel % width, pixel / width);
-    [
-        (u > 0).then(|| pixel - 1),
-        (u + 1 < width).then(|| pixel + 1),
-        (v > 0).then(|| pixel - width),
-        (v + 1 < height).then(|| pixel + width),
-    ]
-    .into_iter()
-    .flatten()
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
 
-    /// A 1-D row of pixels (height 1) with the given δ in mm; every pixel above 0 is in the field.
-    fn row(mm: &[f32]) -> DeformationField {
-        let pixels = mm.iter().enumerate().filter(|(_, d)| **d > 0.0).map(|(i, d)| (i as u32, d * 1e-3)).collect();
-        DeformationField { width: mm.len(), height: 1, pixels }
+    /// A field of `width` × `height` pixels with the given δ in mm, on blocks of `pool` pixels;
+    /// every pixel above 0 is in it.
+    fn field(mm: &[f32], width: usize, height: usize, pool: usize) -> DeformationField {
+        let mut field = DeformationField::new(width, height, pool, 0.0);
+        mm.iter().enumerate().for_each(|(i, d)| field.add(i as u32, d * 1e-3));
+        field
+    }
+
+    /// A 1-D row of pixels (height 1).
+    fn row(mm: &[f32], pool: usize) -> DeformationField {
+        field(mm, mm.len(), 1, pool)
     }
 
     /// Dents of 4 and 5 mm (clusters 0 and 1) joined through a 2.5 mm col, and a third dent
@@ -364,7 +422,7 @@ mod tests {
 
     #[test]
     fn the_saddle_is_the_highest_level_that_joins_two_dents() {
-        let s = saddles(&row(&TWO_DENTS_AND_A_THIRD_MM), &THEIR_SEEDS, 3, 1);
+        let s = saddles(&row(&TWO_DENTS_AND_A_THIRD_MM, 1), &THEIR_SEEDS, 3);
         assert!((s[1] - 2.5e-3).abs() < 1e-9, "clusters 0 and 1 meet at the col: {s:?}");
         assert_eq!(s[2], 0.0, "cluster 2 never meets cluster 0");
         assert_eq!(s[3 + 2], 0.0, "nor cluster 1");
@@ -372,7 +430,7 @@ mod tests {
 
     #[test]
     fn dents_join_when_the_saddle_is_deep_against_the_deeper_dent() {
-        let s = saddles(&row(&TWO_DENTS_AND_A_THIRD_MM), &THEIR_SEEDS, 3, 1);
+        let s = saddles(&row(&TWO_DENTS_AND_A_THIRD_MM, 1), &THEIR_SEEDS, 3);
         let depths = [4.0e-3, 5.0e-3, 3.6e-3];
         let apart = |_: usize, _: usize| 1e-3;
         assert_eq!(
@@ -391,7 +449,7 @@ mod tests {
     fn pooled_blocks_are_as_deep_as_their_deepest_pixel() {
         // 2 × 2 blocks of the row: 4.0, 3.2, 5.0, 3.6 mm; the col between the first and the third
         // block is now the second block's 3.2 mm.
-        let s = saddles(&row(&TWO_DENTS_AND_A_THIRD_MM), &THEIR_SEEDS, 3, 2);
+        let s = saddles(&row(&TWO_DENTS_AND_A_THIRD_MM, 2), &THEIR_SEEDS, 3);
         assert!((s[1] - 3.2e-3).abs() < 1e-9, "{s:?}");
         assert!((s[3 + 2] - 3.6e-3).abs() < 1e-9, "blocks 2 and 3 (from 0) touch now: {s:?}");
     }
@@ -400,8 +458,8 @@ mod tests {
     fn clusters_seeded_in_one_block_meet_at_its_depth_and_groups_are_transitive() {
         // Pixels 2 and 3 fall in one 2 × 2 block, 3.2 mm deep, seeding clusters 0 and 1; cluster 2
         // joins cluster 1 through the 3.0 mm block at pixels 4 and 5.
-        let field = row(&[0.0, 0.0, 3.0, 3.2, 2.9, 3.0, 4.0, 4.0]);
-        let s = saddles(&field, &[(2, 0), (3, 1), (7, 2)], 3, 2);
+        let field = row(&[0.0, 0.0, 3.0, 3.2, 2.9, 3.0, 4.0, 4.0], 2);
+        let s = saddles(&field, &[(2, 0), (3, 1), (7, 2)], 3);
         assert!((s[1] - 3.2e-3).abs() < 1e-9, "{s:?}");
         assert!((s[3 + 2] - 3.0e-3).abs() < 1e-9, "{s:?}");
         let (rule, apart) = (PieceJoin::constant(0.7), |_: usize, _: usize| 1e-3);
@@ -465,6 +523,8 @@ mod tests {
             (blob(300, [0.0, 0.0, 0.0], 2e-3), blob(200, [5e-3, 1e-3, 0.0], 2e-3)),
             (blob(100, [0.0, 0.0, 0.0], 3e-3), blob(150, [1e-3, 0.0, 0.0], 3e-3)),
             (blob(50, [0.0, 0.0, 0.0], 1e-3), blob(60, [0.0, 0.0, 0.0], 1e-3)),
+            // A small cluster at the rim of a large one, whose projections overlap it.
+            (blob(2000, [0.0, 0.0, 0.0], 4e-3), blob(80, [4.2e-3, 0.0, 0.0], 3e-4)),
         ] {
             let brute = a.iter().flat_map(|p| b.iter().map(move |q| (p - q).norm())).fold(f32::INFINITY, f32::min);
             assert_eq!(nearest_distance_m(&a, &b), brute);
@@ -487,12 +547,30 @@ mod tests {
     }
 
     #[test]
+    fn a_field_built_by_rows_equals_one_built_by_pixels() {
+        // 5 × 4 pixels on 2 × 2 blocks (the last column and row of blocks are cut), with NaN
+        // where the reference has no reading.
+        let (width, height) = (5, 4);
+        let r0: Vec<f32> = (0..width * height).map(|i| if i == 7 { f32::NAN } else { 0.016 }).collect();
+        let r: Vec<f32> = (0..width * height).map(|i| 0.016 - (i % 7) as f32 * 1e-3).collect();
+        let mut by_rows = DeformationField::new(width, height, 2, 2.5e-3);
+        let mut by_pixels = DeformationField::new(width, height, 2, 2.5e-3);
+        for v in 0..height {
+            by_rows.add_row(v, &r[v * width..][..width], &r0[v * width..][..width]);
+        }
+        for i in 0..width * height {
+            by_pixels.add(i as u32, r0[i] - r[i]);
+        }
+        assert_eq!(by_rows.depth_m, by_pixels.depth_m);
+        let kept = by_rows.depth_m.iter().filter(|d| d.is_finite()).count();
+        assert!(kept > 0 && by_rows.depth_m.iter().all(|&d| !d.is_finite() || d > 2.5e-3), "{:?}", by_rows.depth_m);
+    }
+
+    #[test]
     fn saddles_follow_paths_around_corners_on_the_grid() {
         // 3×3: the two dents in the top corners join only through the bottom row.
         let mm = [4.0, 0.0, 4.0, 3.0, 0.0, 3.0, 2.0, 2.0, 2.0];
-        let pixels = mm.iter().enumerate().filter(|(_, d)| **d > 0.0).map(|(i, d)| (i as u32, d * 1e-3)).collect();
-        let field = DeformationField { width: 3, height: 3, pixels };
-        let s = saddles(&field, &[(0, 0), (2, 1)], 2, 1);
+        let s = saddles(&field(&mm, 3, 3, 1), &[(0, 0), (2, 1)], 2);
         assert!((s[1] - 2.0e-3).abs() < 1e-9, "{s:?}");
     }
 }
