@@ -908,6 +908,17 @@ impl SimWorld {
         }
     }
 
+    /// Wakes every remaining object and steps rapier for `seconds` under the attempt's settings,
+    /// wherever the gripper is: what the pile does once something stirs it. ([`Self::run_for`]
+    /// does not step rapier while nothing is near the pile; this does, to test the pile's rest.)
+    pub fn run_pile_awake_for(&mut self, seconds: f64) {
+        let bodies: Vec<_> = self.remaining().map(|(_, o)| o.body).collect();
+        for body in bodies {
+            self.physics.bodies[body].set_body_type(RigidBodyType::Dynamic, true);
+        }
+        self.run_free(seconds);
+    }
+
     /// Moves the flange to `target`, stepping until it is there; false if not within `timeout_s`.
     pub fn move_flange_to(&mut self, target: &Pose, timeout_s: f64) -> bool {
         let start = self.phase_start();
