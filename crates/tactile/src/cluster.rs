@@ -56,6 +56,11 @@ pub(crate) struct ClusterInput<'a> {
     pub deformation_m: &'a [f32],
 }
 
+/// The deformation depth λ of the points `indices`: their largest δ (−∞ for none), metres.
+pub(crate) fn deformation_depth_m(indices: &[u32], deformation_m: &[f32]) -> f32 {
+    indices.iter().map(|&i| deformation_m[i as usize]).fold(f32::NEG_INFINITY, f32::max)
+}
+
 impl Cluster {
     /// Describes the cluster made of `indices` (non-empty).
     pub(crate) fn describe(label: u8, indices: Vec<u32>, input: &ClusterInput<'_>, contact_fraction: f64) -> Self {
@@ -64,8 +69,7 @@ impl Cluster {
         let pixel_of = |i: &u32| input.pixels[*i as usize];
         let with_pixel = indices.iter().map(pixel_of).filter(|p| p[0].is_finite() && p[1].is_finite());
         let image = pca2(with_pixel.map(|p| [f64::from(p[0]), f64::from(p[1])])).map(ImagePose::from);
-        let deformation_depth_m =
-            indices.iter().map(|&i| f64::from(input.deformation_m[i as usize])).fold(f64::NEG_INFINITY, f64::max);
+        let deformation_depth_m = f64::from(deformation_depth_m(&indices, input.deformation_m));
         let contact_m = contact_estimate(&indices, input.points_m, contact_fraction);
         Self {
             label,

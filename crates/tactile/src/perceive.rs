@@ -24,7 +24,7 @@
 
 pub mod overlay;
 
-use crate::cluster::{Cluster, ClusterInput};
+use crate::cluster::{Cluster, ClusterInput, deformation_depth_m};
 use crate::dbscan::{AnchorLabels, DbscanError, DbscanParams, dbscan};
 use crate::pca::pca3;
 use crate::saddle::{self, DeformationField, PieceJoin};
@@ -481,10 +481,8 @@ impl Perceiver {
         if let Some(rule) = &self.config.join_pieces
             && members.len() >= 2
         {
-            let depths: Vec<f32> = members
-                .iter()
-                .map(|points| points.iter().map(|&i| input.deformation[i as usize]).fold(f32::NEG_INFINITY, f32::max))
-                .collect();
+            let depths: Vec<f32> =
+                members.iter().map(|points| deformation_depth_m(points, &input.deformation)).collect();
             // Two clusters join only through a saddle above min_ratio × the deeper one's depth, so
             // none below min_ratio × the second-shallowest depth can: the field stops there.
             let mut sorted = depths.clone();
