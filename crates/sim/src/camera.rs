@@ -14,7 +14,7 @@
 //! discontinuities (occlusion shadows of the stereo pair) pixels next to a jump larger than
 //! `edge_jump_m` drop out with probability `edge_dropout`. All of it is seeded.
 
-use crate::glam_convert::{pose_to_rapier, vector_to_rapier};
+use crate::glam_convert::{length_from_rapier, length_to_rapier, pose_to_rapier, vector_to_rapier};
 use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
 use pinch_core::{DepthFrame, PinholeIntrinsics, Pose};
 use rand::{Rng, SeedableRng};
@@ -174,7 +174,10 @@ pub fn render_depth(
                         1.0,
                     );
                     let ray = Ray::new(origin, rotation * dir_c);
-                    let hit = query.cast_ray(&ray, config.max_range_m as f32, true).map(|(_, toi)| f64::from(toi));
+                    // The ray's direction has a unit z in the camera frame, so its time of impact is the depth.
+                    let hit = query
+                        .cast_ray(&ray, length_to_rapier(config.max_range_m), true)
+                        .map(|(_, toi)| length_from_rapier(toi));
                     let noise = standard_normal(&mut rng);
                     let dropped = rng.random::<f64>() < config.dropout_fraction;
                     match hit {

@@ -13,7 +13,7 @@
 //! gel ([`crate::contact`]), and only the back half, the sensor housing, is rigid (a cylinder of
 //! the gel's radius behind the hemisphere's equator).
 
-use crate::glam_convert::pose_to_rapier;
+use crate::glam_convert::{length_to_rapier as mm, pose_to_rapier};
 use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
 use pinch_core::GripperJoints;
 use pinch_kinematics::{CollisionGeometry, GripperModel, Side};
@@ -351,21 +351,20 @@ fn link_collider(
         CollisionGeometry::Sphere { .. } if fingertip => {
             let half = 0.5 * gel_radius_m;
             let pose = origin * Isometry3::from_parts(Translation3::new(0.0, 0.0, -half), z_to_y);
-            (ColliderBuilder::cylinder(half as f32, gel_radius_m as f32), pose)
+            (ColliderBuilder::cylinder(mm(half), mm(gel_radius_m)), pose)
         }
-        CollisionGeometry::Box { size_m } => (
-            ColliderBuilder::cuboid((0.5 * size_m.x) as f32, (0.5 * size_m.y) as f32, (0.5 * size_m.z) as f32),
-            *origin,
-        ),
+        CollisionGeometry::Box { size_m } => {
+            (ColliderBuilder::cuboid(mm(0.5 * size_m.x), mm(0.5 * size_m.y), mm(0.5 * size_m.z)), *origin)
+        }
         CollisionGeometry::Cylinder { radius_m, length_m } => (
-            ColliderBuilder::cylinder((0.5 * length_m) as f32, *radius_m as f32),
+            ColliderBuilder::cylinder(mm(0.5 * length_m), mm(*radius_m)),
             origin * Isometry3::from_parts(Translation3::identity(), z_to_y),
         ),
         CollisionGeometry::Capsule { radius_m, length_m } => (
-            ColliderBuilder::capsule_y((0.5 * length_m) as f32, *radius_m as f32),
+            ColliderBuilder::capsule_y(mm(0.5 * length_m), mm(*radius_m)),
             origin * Isometry3::from_parts(Translation3::identity(), z_to_y),
         ),
-        CollisionGeometry::Sphere { radius_m } => (ColliderBuilder::ball(*radius_m as f32), *origin),
+        CollisionGeometry::Sphere { radius_m } => (ColliderBuilder::ball(mm(*radius_m)), *origin),
         CollisionGeometry::Mesh { .. } => return None,
     };
     Some(builder.position(pose_to_rapier(&pose)))

@@ -14,18 +14,23 @@
 //!   and 7.
 //! - **Gripper** ([`crate::gripper_body`]): kinematic links following FK; the flange follows
 //!   Cartesian targets. Fingertip contact is compliant ([`crate::contact`]).
+//! - **Units**: rapier simulates the world in millimetres, kilograms and seconds
+//!   ([`crate::glam_convert`], which converts to and from SI at the boundary): parry's GJK
+//!   mismeasures millimetre shapes in metres, and the pile sat up to 2.6 mm deep in itself.
+//! - **Rolling resistance** ([`rolling`]): every rapier contact resists rolling and pivoting
+//!   with at most `rolling_resistance_m` × its normal force. rapier has none, and its solver
+//!   pumps rolling into round bodies: without it a lone screw on the floor rolls in circles
+//!   for ever.
 //! - **Stepping**: rapier at `dt_s` (1 ms: the gel contact of a gram-sized object is stiff), with
 //!   one solver substep of four PGS iterations. While the gripper is more than `near_margin_m`
 //!   above the pile and no gel has touched anything for `linger_s`, nothing touches the pile:
 //!   the world only moves the kinematic bodies and advances the clock, without a rapier step. A
-//!   settled pile is at rest, so this is what it does; it also keeps rapier's residual creep of a
-//!   many-body stack of millimetre objects (measured ≈ 0.3 mm/s at 1 ms steps: the pile never
-//!   quite falls asleep) from accumulating while the gripper is away. rapier is built with its
+//!   settled pile is at rest (the default pile of seed 1, woken and stepped for 2 s with no
+//!   gripper near, falls asleep and no object moves 0.1 mm: `tests/sim/world_pile.rs`), so
+//!   this is what rapier would do, at no cost. rapier is built with its
 //!   `parallel` feature, which spreads a step's contact updates and the solver's constraint
 //!   colours over rayon's current thread pool; its results do not depend on the pool's size
-//!   (tested: one thread against three), so a seed gives the same attempts on any machine. On
-//!   the 2-core machine of 2026-12-21 the default demo's attempts took about 20 s against about
-//!   24 s single-threaded, in one pair of runs on a machine whose speed swung by up to two times.
+//!   (tested: one thread against three), so a seed gives the same attempts on any machine.
 //! - **Active region**: while rapier steps, the objects whose bounding sphere comes within
 //!   `active_margin_m` of either gel hemisphere, and objects faster than 5 cm/s, are dynamic;
 //!   the rest of the pile is fixed in place. Objects are activated as soon as they enter that
@@ -45,10 +50,13 @@ pub mod devices;
 mod gel_contact;
 pub mod inhand_trial;
 mod record;
+mod rolling;
 
 use crate::camera::{DepthScene, WristCameraConfig, render_depth};
 use crate::contact::GelContactParams;
-use crate::glam_convert::{pose_from_rapier, pose_to_rapier, vector_from_rapier, vector_to_rapier};
+use crate::glam_convert::{
+    length_to_rapier as mm, pose_from_rapier, pose_to_rapier, vector_from_rapier, vector_to_rapier,
+};
 use crate::gripper_body::{FlangeLimits, GRIPPER_TAG, GripperBody};
 use crate::objects::{self, CollisionGeometry, ObjectError};
 use crate::tactile::{Indenter, RenderError, RenderOptions, TactileRender, render_indenters_visible};
@@ -284,16 +292,20 @@ pub struct WorldConfig {
     /// seconds, so that released objects come to rest.
     pub linger_s: f64,
     /// The fastest rapier pushes overlapping objects apart, m/s (its `max_corrective_velocity`;
-    /// the default is rapier's, 3 length units per second). With it, a pile pressed by the
-    /// fingertips churns: over the 2 s wait after closing, half of its active objects move a
-    /// millimetre every 0.1 s, so the wait never ends early. At 2 mm/s the same pile moves less
-    /// than 0.6 mm in 0.5 s, but objects pressed by the gel then sink into the pile instead of
-    /// deforming the gel: over the first 12 attempts of seed 1 the tactile closing sensed no
-    /// pinch in 7, against 1–2 at the default.
+    /// the default is rapier's, 3 length units per second). At 2 mm/s objects pressed by the
+    /// gel sank into the pile instead of deforming the gel (measured before the world was in
+    /// millimetres: over the first 12 attempts of seed 1 the tactile closing sensed no pinch
+    /// in 7, against 1–2 at the default).
     pub max_corrective_speed_m_s: f64,
     /// While rapier is stepped, an object whose bounding sphere is farther than this from both
     /// gel hemispheres is held fixed (module docs), metres.
     pub active_margin_m: f64,
+    /// Rolling-resistance length of every rapier contact (objects, bowl, table, finger links):
+    /// a contact with normal force N resists rolling and pivoting with a torque of at most
+    /// this × N ([`rolling`]), metres. 50 µm is c_rr = 0.025 for a 2 mm screw shank on the
+    /// bowl (threads and a plastic bowl: hardened steel on steel is about 0.001); it also has
+    /// to exceed the 12–22 µm of rolling that rapier's contact solver pumps into round bodies.
+    pub rolling_resistance_m: f64,
 }
 
 impl Default for WorldConfig {
@@ -316,6 +328,7 @@ impl Default for WorldConfig {
             linger_s: 0.5,
             active_margin_m: 0.01,
             max_corrective_speed_m_s: 0.03,
+            rolling_resistance_m: 5.0e-5,
         }
     }
 }
@@ -338,6 +351,7 @@ impl WorldConfig {
             ("near_margin_m", self.near_margin_m),
             ("linger_s", self.linger_s),
             ("active_margin_m", self.active_margin_m),
+            ("rolling_resistance_m", self.rolling_resistance_m),
         ];
         if let Some((name, value)) = pinch_core::params::first_negative(&at_least_zero) {
             return Err(WorldError::Config(format!("`{name}` must be finite and ≥ 0, got {value}")));
@@ -434,9 +448,10 @@ impl SimWorld {
     /// The world without a pile (for tests that place objects themselves).
     pub fn empty(config: WorldConfig, calibration: Calibration) -> Result<Self, WorldError> {
         config.validate()?;
-        let mut physics = PhysicsWorld { gravity: Vector::new(0.0, 0.0, -9.81), ..PhysicsWorld::default() };
+        let gravity = vector_to_rapier(&Vector3::new(0.0, 0.0, -9.81));
+        let mut physics = PhysicsWorld { gravity, ..PhysicsWorld::default() };
         physics.integration_parameters.dt = config.dt_s as f32;
-        physics.integration_parameters.length_unit = LENGTH_UNIT_M as f32;
+        physics.integration_parameters.length_unit = mm(LENGTH_UNIT_M);
         // One solver substep per step: the gel impulses are applied once per step, and with
         // rapier's substeps gravity would act between them and a held object would creep by
         // (n − 1)/2n·g·dt² per step. The 1 ms step is already finer than rapier's default
@@ -525,7 +540,7 @@ impl SimWorld {
 
     /// Linear speed of the object's centre of mass, m/s.
     pub fn object_speed(&self, index: usize) -> f64 {
-        f64::from(self.physics.bodies[self.objects[index].body].linvel().length())
+        vector_from_rapier(self.physics.bodies[self.objects[index].body].linvel()).norm()
     }
 
     pub fn object_asleep(&self, index: usize) -> bool {
@@ -717,7 +732,7 @@ impl SimWorld {
         let dt = f64::from(self.physics.integration_parameters.dt);
         let steps = (seconds / dt).round().max(1.0) as usize;
         for _ in 0..steps {
-            self.physics.step();
+            self.step_rapier();
             self.steps_taken += 1;
         }
         self.time_s += steps as f64 * dt;
@@ -728,7 +743,7 @@ impl SimWorld {
         let floor = self.config.bowl.floor_z();
         self.pile_top_z = self
             .remaining()
-            .map(|(_, o)| f64::from(self.physics.bodies[o.body].translation().z) + o.bounding_radius_m)
+            .map(|(_, o)| vector_from_rapier(self.physics.bodies[o.body].translation()).z + o.bounding_radius_m)
             .filter(|z| z.is_finite())
             .fold(floor, f64::max);
     }
@@ -762,7 +777,7 @@ impl SimWorld {
             .filter_map(|(index, object)| {
                 let body = &self.physics.bodies[object.body];
                 let p = vector_from_rapier(body.translation());
-                let moving = body.is_dynamic() && body.linvel().length() > 0.05;
+                let moving = body.is_dynamic() && vector_from_rapier(body.linvel()).norm() > 0.05;
                 let near = tips.iter().any(|t| (p - t).norm() <= reach + object.bounding_radius_m) || moving;
                 (near != body.is_dynamic() && (near || fix_far)).then_some((index, near))
             })
@@ -797,7 +812,7 @@ impl SimWorld {
         self.gripper.advance(dt, &mut self.physics.bodies, true);
         let tips_after = self.gripper.fingertips_w();
         self.apply_gel_contacts(&tips_before, &tips_after, dt);
-        self.physics.step();
+        self.step_rapier();
         self.previous_tips = tips_after;
         self.time_s += dt;
         self.steps_taken += 1;
@@ -886,11 +901,17 @@ impl SimWorld {
         }
     }
 
+    /// One rapier step, then the contacts' rolling resistance ([`rolling`]).
+    fn step_rapier(&mut self) {
+        self.physics.step();
+        rolling::resist_rolling(&mut self.physics, mm(self.config.rolling_resistance_m));
+    }
+
     /// One rapier step of `dt_s` with the gel contacts, whatever the gripper's height.
     pub fn step_physics_only(&mut self) {
         let tips = self.gripper.fingertips_w();
         self.apply_gel_contacts(&tips, &tips, self.config.dt_s);
-        self.physics.step();
+        self.step_rapier();
         self.time_s += self.config.dt_s;
         self.steps_taken += 1;
     }
@@ -911,6 +932,12 @@ impl SimWorld {
     /// Wakes every remaining object and steps rapier for `seconds` under the attempt's settings,
     /// wherever the gripper is: what the pile does once something stirs it. ([`Self::run_for`]
     /// does not step rapier while nothing is near the pile; this does, to test the pile's rest.)
+    pub fn physics_mut(&mut self) -> &mut PhysicsWorld {
+        &mut self.physics
+    }
+    pub fn object_body(&self, i: usize) -> RigidBodyHandle {
+        self.objects[i].body
+    }
     pub fn run_pile_awake_for(&mut self, seconds: f64) {
         let bodies: Vec<_> = self.remaining().map(|(_, o)| o.body).collect();
         for body in bodies {
@@ -1094,8 +1121,8 @@ fn home_flange(config: &WorldConfig) -> Isometry3<f64> {
 }
 
 fn add_table(physics: &mut PhysicsWorld) {
-    let slab = ColliderBuilder::cuboid(0.5, 0.5, 0.02)
-        .translation(Vector::new(0.0, 0.0, -0.02))
+    let slab = ColliderBuilder::cuboid(mm(0.5), mm(0.5), mm(0.02))
+        .translation(vector_to_rapier(&Vector3::new(0.0, 0.0, -0.02)))
         .user_data(TABLE_TAG)
         .friction(0.5);
     physics.insert_collider(slab, None);
@@ -1105,7 +1132,7 @@ fn add_bowl(physics: &mut PhysicsWorld, bowl: &BowlConfig, friction: f64) {
     let c = Vector3::new(bowl.centre_xy_m[0], bowl.centre_xy_m[1], 0.0);
     let t = bowl.wall_thickness_m;
     let outer_base = 0.5 * bowl.bottom_diameter_m + t + bowl.collision_skin_m;
-    let base = ColliderBuilder::cylinder((0.5 * t) as f32, outer_base as f32)
+    let base = ColliderBuilder::cylinder(mm(0.5 * t), mm(outer_base))
         .position(pose_to_rapier(&Isometry3::from_parts(
             Translation3::from(c + Vector3::new(0.0, 0.0, 0.5 * t)),
             UnitQuaternion::from_axis_angle(&Vector3::x_axis(), std::f64::consts::FRAC_PI_2),
@@ -1138,20 +1165,19 @@ fn add_bowl(physics: &mut PhysicsWorld, bowl: &BowlConfig, friction: f64) {
 /// curvature radius the gel's Hertz law uses for it.
 fn object_collider(shape: &objects::CollisionShape) -> Option<(ColliderBuilder, f64)> {
     let (builder, radius) = match &shape.geometry {
-        CollisionGeometry::Ball { radius_m } => (ColliderBuilder::ball(*radius_m as f32), *radius_m),
+        CollisionGeometry::Ball { radius_m } => (ColliderBuilder::ball(mm(*radius_m)), *radius_m),
         CollisionGeometry::Cylinder { radius_m, half_height_m } => {
-            (ColliderBuilder::cylinder(*half_height_m as f32, *radius_m as f32), *radius_m)
+            (ColliderBuilder::cylinder(mm(*half_height_m), mm(*radius_m)), *radius_m)
         }
         CollisionGeometry::Capsule { radius_m, half_height_m } => {
-            (ColliderBuilder::capsule_y(*half_height_m as f32, *radius_m as f32), *radius_m)
+            (ColliderBuilder::capsule_y(mm(*half_height_m), mm(*radius_m)), *radius_m)
         }
         CollisionGeometry::Cuboid { half_extents_m } => {
-            let [x, y, z] = half_extents_m.map(|v| v as f32);
+            let [x, y, z] = half_extents_m.map(mm);
             (ColliderBuilder::cuboid(x, y, z), 0.01)
         }
         CollisionGeometry::ConvexHull { points_m } => {
-            let points: Vec<Vector> =
-                points_m.iter().map(|p| Vector::new(p[0] as f32, p[1] as f32, p[2] as f32)).collect();
+            let points: Vec<Vector> = points_m.iter().map(|p| vector_to_rapier(&Vector3::from(*p))).collect();
             (ColliderBuilder::convex_hull(&points)?, 0.005)
         }
     };

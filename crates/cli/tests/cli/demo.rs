@@ -71,7 +71,7 @@ fn assert_matches_ground_truth(record: &AttemptRecord) {
 #[test]
 fn a_short_run_records_legal_attempts_that_match_the_simulator_and_resumes() {
     let dir = tempfile::tempdir().unwrap();
-    let out = demo(dir.path(), &["--attempts", "2", "--seed", "0"]);
+    let out = demo(dir.path(), &["--attempts", "2", "--seed", "2"]);
     assert!(out.status.success(), "{}", stderr(&out));
     let first = records(dir.path());
     assert_eq!(first.len(), 2);
@@ -81,7 +81,7 @@ fn a_short_run_records_legal_attempts_that_match_the_simulator_and_resumes() {
     let report = std::fs::read_to_string(dir.path().join("report.md")).unwrap();
     assert!(report.contains("| attempts | 2 | 225 | 225 |"), "{report}");
 
-    let resumed = demo(dir.path(), &["--attempts", "3", "--seed", "0", "--resume", "--json"]);
+    let resumed = demo(dir.path(), &["--attempts", "3", "--seed", "2", "--resume", "--json"]);
     assert!(resumed.status.success(), "{}", stderr(&resumed));
     let summary: serde_json::Value = serde_json::from_slice(&resumed.stdout).expect("--json prints the report as JSON");
     assert_eq!(summary["attempts"], 3);
@@ -98,7 +98,7 @@ fn a_short_run_records_legal_attempts_that_match_the_simulator_and_resumes() {
     assert_eq!(records(dir.path()).len(), 3, "a refused resume leaves the records alone");
     let config = dir.path().join("deeper.toml");
     std::fs::write(&config, "[grasp]\ngrasp_depth_m = 0.006\n").unwrap();
-    let tuned = demo(dir.path(), &["--attempts", "4", "--seed", "0", "--resume", "--config", config.to_str().unwrap()]);
+    let tuned = demo(dir.path(), &["--attempts", "4", "--seed", "2", "--resume", "--config", config.to_str().unwrap()]);
     assert!(!tuned.status.success(), "other cell parameters do not resume these records");
     assert!(stderr(&tuned).contains("different configuration"), "{}", stderr(&tuned));
     assert_eq!(records(dir.path()).len(), 3);
@@ -108,7 +108,7 @@ fn a_short_run_records_legal_attempts_that_match_the_simulator_and_resumes() {
     let harvest =
         pinch(&["dataset", "from-run", "--run", dir.path().to_str().unwrap(), "--out", inhand.to_str().unwrap()]);
     let classified: Vec<&AttemptRecord> = all.iter().filter(|r| !r.frames.is_empty()).collect();
-    assert!(!classified.is_empty(), "seed 0 classifies within three attempts: {all:?}");
+    assert!(!classified.is_empty(), "seed 2 classifies within three attempts: {all:?}");
     assert!(harvest.status.success(), "{}", stderr(&harvest));
     let manifest = pinch_core::dataset::DatasetLayout::new(&inhand).read_manifest().unwrap();
     let got: Vec<(String, u8)> = manifest.presses.iter().map(|p| (p.id.clone(), p.label)).collect();

@@ -214,8 +214,9 @@ fn bench_world_times_attempts_and_steps_on_the_asked_threads() {
     let median = report["median_attempt_wall_s"].as_f64().unwrap();
     assert!((median - 0.5 * (walls[0] + walls[1])).abs() < 1e-9, "the median of two is their mean: {report}");
     for a in attempts {
-        // Every attempt steps rapier through at least the paper's 2 s hold after closing.
-        assert!(a["rapier_steps"].as_u64().unwrap() >= 2000 && a["simulated_s"].as_f64().unwrap() >= 2.0, "{a}");
+        // Every attempt's clock runs through the paper's 2 s hold after closing; rapier steps
+        // it only until the pile is quiescent.
+        assert!(a["rapier_steps"].as_u64().unwrap() > 0 && a["simulated_s"].as_f64().unwrap() >= 2.0, "{a}");
         assert!(a["wall_s"].as_f64().unwrap() > 0.0, "{a}");
     }
     let objects = report["step_objects"].as_u64().unwrap();

@@ -8,7 +8,10 @@ use super::{FingertipContact, SimWorld};
 use crate::contact::{
     LinearisedNormal, NormalRow, contact_radius_m, friction_limit_n, solve_normal_impulses, spin_limit_n_m,
 };
-use crate::glam_convert::{point_from_rapier, point_to_rapier, pose_to_rapier, vector_from_rapier, vector_to_rapier};
+use crate::glam_convert::{
+    direction_from_rapier, length_from_rapier, length_to_rapier, moment_to_rapier, point_from_rapier, point_to_rapier,
+    pose_to_rapier, vector_from_rapier, vector_to_rapier,
+};
 use nalgebra::{Isometry3, Point3, Vector3};
 use rapier3d::parry::query;
 use rapier3d::parry::shape::Ball;
@@ -75,7 +78,7 @@ impl SimWorld {
     /// sensor's body, not gel) are left out.
     pub(super) fn gel_overlaps(&self, tip: usize, tip_w: &Isometry3<f64>) -> Vec<GelHit> {
         let radius = self.calibration.radius_m();
-        let ball = Ball::new(radius as f32);
+        let ball = Ball::new(length_to_rapier(radius));
         let ball_pose = pose_to_rapier(tip_w);
         let centre = tip_w.translation.vector;
         let axis = tip_w.rotation * Vector3::z();
@@ -97,8 +100,8 @@ impl SimWorld {
                 hits.push(GelHit {
                     tip,
                     object: index,
-                    depth: -f64::from(c.dist),
-                    normal: vector_from_rapier(c.normal1),
+                    depth: -length_from_rapier(c.dist),
+                    normal: direction_from_rapier(c.normal1),
                     point: Point3::from(0.5 * (on_gel.coords + point_from_rapier(c.point2).coords)),
                     radius: *curvature,
                 });
@@ -185,7 +188,7 @@ impl SimWorld {
                 let (s, inertia, (friction_limit, spin_limit)) = (&mut out[k], &inertias[k], limits[k]);
                 let (dv, dw) = delta[&h.object];
                 let v = vector_from_rapier(bodies[k].linvel()) + gravity + dv;
-                let w = vector_from_rapier(bodies[k].angvel()) + dw;
+                let w = direction_from_rapier(bodies[k].angvel()) + dw;
                 let relative = v + w.cross(&inertia.arm) - tip_velocities[k];
                 let slip = relative - h.normal * relative.dot(&h.normal);
                 let mut applied = Vector3::zeros();
@@ -218,7 +221,7 @@ impl SimWorld {
             let impulse = h.normal * (force * dt) + f.tangential;
             let body = &mut self.physics.bodies[self.objects[h.object].body];
             body.apply_impulse_at_point(vector_to_rapier(&impulse), point_to_rapier(&h.point), true);
-            body.apply_torque_impulse(vector_to_rapier(&(h.normal * f.spin)), true);
+            body.apply_torque_impulse(moment_to_rapier(&(h.normal * f.spin)), true);
             let record = &mut contacts[h.tip];
             match record.touching.iter().position(|(o, _)| *o == h.object) {
                 Some(k) => {
@@ -253,7 +256,7 @@ impl BodyInertia {
     }
 
     fn inv_inertia(&self, torque_impulse: &Vector3<f64>) -> Vector3<f64> {
-        vector_from_rapier(self.inv_inertia_world * vector_to_rapier(torque_impulse))
+        direction_from_rapier(self.inv_inertia_world * moment_to_rapier(torque_impulse))
     }
 
     /// Mass of the body at the point along the unit direction `d`.

@@ -30,24 +30,35 @@ fn settled_pile_is_in_the_bowl_and_at_rest() {
     }
 }
 
-/// Issue #5's check as it stands once rapier steps the pile: woken under the attempt's
-/// settings (1 ms, one substep), the default pile of seed 1 should keep still. It does not: in
-/// 2 s, 259 of its 450 objects moved more than 1 mm (max 6 mm), with no gripper near, and the
-/// 2 s wait after each closing never ends early because of it (session note of 2026-12-24).
-/// `cargo test --release -p pinch-sim --test sim -- --ignored woken --nocapture` measures it.
+/// Issue #5's check on the default pile, once rapier steps it: settled, every object is slower
+/// than 1 mm/s; woken under the attempt's settings (1 ms, one substep) with no gripper near,
+/// none moves more than 0.1 mm in 2 s, and none is below the bowl's floor. Before the world
+/// was simulated in millimetres and its contacts resisted rolling, 259 of these 450 objects
+/// moved more than 1 mm (max 6 mm), and the 2 s wait after each closing never ended early.
 #[test]
-#[ignore = "fails: the woken pile flows under rapier's penetration recovery (#5); run it to measure"]
 fn woken_default_pile_keeps_still() {
     let config = WorldConfig { seed: 1, ..WorldConfig::default() };
     let mut world = SimWorld::new(config, Calibration::densetact_default()).unwrap();
+    let report = world.settle_report().unwrap();
+    assert!(report.max_speed_m_s < 1e-3, "settled, the fastest object moves at {} mm/s", report.max_speed_m_s * 1e3);
     let before: Vec<_> = world.remaining().map(|(i, _)| (i, world.object_pose(i).translation.vector)).collect();
     world.run_pile_awake_for(2.0);
     let moved_mm: Vec<f64> =
         before.iter().map(|(i, p)| (world.object_pose(*i).translation.vector - p).norm() * 1e3).collect();
-    let over_1mm = moved_mm.iter().filter(|&&m| m > 1.0).count();
     let max_mm = moved_mm.iter().cloned().fold(0.0, f64::max);
-    eprintln!("{over_1mm} of {} objects moved more than 1 mm in 2 s, max {max_mm:.2} mm", moved_mm.len());
-    assert_eq!(over_1mm, 0, "the woken pile flows: max {max_mm:.2} mm in 2 s");
+    assert!(
+        max_mm < 0.1,
+        "{} of {} objects moved more than 0.1 mm in 2 s, max {max_mm:.2} mm",
+        moved_mm.iter().filter(|&&m| m > 0.1).count(),
+        moved_mm.len()
+    );
+    let fastest = world.remaining().map(|(i, _)| world.object_speed(i)).fold(0.0, f64::max);
+    assert!(fastest < 1e-3, "the fastest object moves at {:.2} mm/s", fastest * 1e3);
+    let floor = world.config().bowl.floor_z();
+    for (i, _) in world.remaining() {
+        let z = world.object_pose(i).translation.vector.z;
+        assert!(z > floor, "object {i} is below the bowl's floor: z = {z}");
+    }
 }
 
 #[test]
