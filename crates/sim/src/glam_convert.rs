@@ -51,13 +51,18 @@ pub fn vector_from_rapier(v: Vector) -> Vector3<f64> {
     unscaled_from_rapier(v) / RAPIER_UNITS_PER_M
 }
 
-/// A unit direction or an angular velocity (rad/s), which carry no length.
+/// A unit direction, which carries no length.
 pub fn direction_to_rapier(v: &Vector3<f64>) -> Vector {
     unscaled_to_rapier(v)
 }
 
-/// A unit direction or an angular velocity (rad/s) of the world.
+/// A unit direction of the world.
 pub fn direction_from_rapier(v: Vector) -> Vector3<f64> {
+    unscaled_from_rapier(v)
+}
+
+/// An angular velocity of the world, rad/s (no length either).
+pub fn angular_velocity_from_rapier(v: Vector) -> Vector3<f64> {
     unscaled_from_rapier(v)
 }
 

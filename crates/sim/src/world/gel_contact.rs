@@ -9,8 +9,8 @@ use crate::contact::{
     LinearisedNormal, NormalRow, contact_radius_m, friction_limit_n, solve_normal_impulses, spin_limit_n_m,
 };
 use crate::glam_convert::{
-    direction_from_rapier, length_from_rapier, length_to_rapier, moment_to_rapier, point_from_rapier, point_to_rapier,
-    pose_to_rapier, vector_from_rapier, vector_to_rapier,
+    angular_velocity_from_rapier, direction_from_rapier, length_from_rapier, length_to_rapier, moment_to_rapier,
+    point_from_rapier, point_to_rapier, pose_to_rapier, vector_from_rapier, vector_to_rapier,
 };
 use nalgebra::{Isometry3, Point3, Vector3};
 use rapier3d::parry::query;
@@ -188,7 +188,7 @@ impl SimWorld {
                 let (s, inertia, (friction_limit, spin_limit)) = (&mut out[k], &inertias[k], limits[k]);
                 let (dv, dw) = delta[&h.object];
                 let v = vector_from_rapier(bodies[k].linvel()) + gravity + dv;
-                let w = direction_from_rapier(bodies[k].angvel()) + dw;
+                let w = angular_velocity_from_rapier(bodies[k].angvel()) + dw;
                 let relative = v + w.cross(&inertia.arm) - tip_velocities[k];
                 let slip = relative - h.normal * relative.dot(&h.normal);
                 let mut applied = Vector3::zeros();
@@ -256,7 +256,7 @@ impl BodyInertia {
     }
 
     fn inv_inertia(&self, torque_impulse: &Vector3<f64>) -> Vector3<f64> {
-        direction_from_rapier(self.inv_inertia_world * moment_to_rapier(torque_impulse))
+        angular_velocity_from_rapier(self.inv_inertia_world * moment_to_rapier(torque_impulse))
     }
 
     /// Mass of the body at the point along the unit direction `d`.
