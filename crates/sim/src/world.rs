@@ -932,12 +932,6 @@ impl SimWorld {
     /// Wakes every remaining object and steps rapier for `seconds` under the attempt's settings,
     /// wherever the gripper is: what the pile does once something stirs it. ([`Self::run_for`]
     /// does not step rapier while nothing is near the pile; this does, to test the pile's rest.)
-    pub fn physics_mut(&mut self) -> &mut PhysicsWorld {
-        &mut self.physics
-    }
-    pub fn object_body(&self, i: usize) -> RigidBodyHandle {
-        self.objects[i].body
-    }
     pub fn run_pile_awake_for(&mut self, seconds: f64) {
         let bodies: Vec<_> = self.remaining().map(|(_, o)| o.body).collect();
         for body in bodies {

@@ -11,8 +11,8 @@
 //!
 //! This pass adds what real contacts have: a resisting torque of at most `lever × N` about the
 //! relative angular velocity of the two bodies, where N is the contact's normal force (the
-//! rolling-resistance model of a contact with a rolling-resistance length, as in Popov,
-//! *Contact Mechanics and Friction*, 2nd ed., §17.8). It is applied after each rapier step as
+//! classical rolling-resistance couple of a contact with a rolling-resistance length, the
+//! lever; c_rr = lever / radius). It is applied after each rapier step as
 //! an angular impulse of at most `lever × J_n` (J_n: the step's total normal impulse of the
 //! pair), split between the two bodies through their world inverse inertias and capped so that
 //! it never reverses their relative rotation. Like Coulomb friction it only removes energy.
