@@ -933,10 +933,7 @@ impl SimWorld {
     /// wherever the gripper is: what the pile does once something stirs it. ([`Self::run_for`]
     /// does not step rapier while nothing is near the pile; this does, to test the pile's rest.)
     pub fn run_pile_awake_for(&mut self, seconds: f64) {
-        let bodies: Vec<_> = self.remaining().map(|(_, o)| o.body).collect();
-        for body in bodies {
-            self.physics.bodies[body].set_body_type(RigidBodyType::Dynamic, true);
-        }
+        self.set_all_dynamic();
         self.run_free(seconds);
     }
 
