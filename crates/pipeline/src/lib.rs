@@ -17,7 +17,8 @@ pub mod stats;
 
 pub use classifier::{ClassifierError, ObjectClassifier, Prediction, TactileView};
 pub use machine::{
-    Algorithms, BinLayout, Cell, FrameSink, Pipeline, PipelineConfig, PipelineError, RunSummary, Start, TactileClosing,
+    Algorithms, BinLayout, Cell, FingerWait, FrameSink, Pipeline, PipelineConfig, PipelineError, RunSummary, Start,
+    TactileClosing,
 };
 pub use pinch_core::GroundTruth;
 pub use record::{AttemptRecord, RecordError, RecordWriter, RunHeader, StateVisit, read_records};

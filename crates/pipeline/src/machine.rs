@@ -17,7 +17,8 @@ use pinch_control::{
     BowlRegion, ContactMeasurement, ControlError, GraspConfig, InHandController, approach_waypoints, plan_grasp,
 };
 use pinch_core::{
-    Arm, Clock, DepthCamera, DeviceError, Gripper, GripperJoints, GroundTruth, Pose, TactileFrame, TactileSensor,
+    Arm, Clock, DepthCamera, DeviceError, Gripper, GripperJoints, GroundTruth, JointState, Pose, TactileFrame,
+    TactileSensor,
 };
 use pinch_kinematics::Side;
 use pinch_tactile::sensor::{write_depth_png_um, write_rgb_png};
@@ -70,6 +71,8 @@ pub struct PipelineConfig {
     pub sense_wait_s: f64,
     /// Close under tactile feedback (None: command `closed_posture` at once).
     pub tactile_closing: Option<TactileClosing>,
+    /// How each step of the tactile closing waits for the fingers before the sensors are read.
+    pub finger_wait: FingerWait,
     /// Frames without a contact in a row (on the right sensor; with `use_both_sensors`, on
     /// both) after which in-hand control counts the object as lost (1: the first such frame,
     /// the paper's behaviour). The fingers hold still over the frames before it, which rides
@@ -88,6 +91,44 @@ pub struct PipelineConfig {
     /// recorded either way, so one run measures the two classification settings side by side.
     pub use_both_sensors: bool,
     pub bins: BinLayout,
+}
+
+/// How a step of the tactile closing waits for the fingers: until every measured joint is
+/// within `tolerance_rad` of its target, polling every `poll_s`, for at most `timeout_s`. A
+/// finger stalled on an object ends the wait at the timeout, not in an error: the closing then
+/// reads the sensors as the fingers stand. Reading a frame while the fingers still move would
+/// sense the dents the descent left, not the closing's (in simulation, on seed 0's 90-object
+/// pile, every closing stopped at its first step that way).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct FingerWait {
+    pub tolerance_rad: f64,
+    pub poll_s: f64,
+    pub timeout_s: f64,
+}
+
+impl Default for FingerWait {
+    /// 5 mrad is about six of the XL430's 0.088° position steps; a 1 mm closing step moves
+    /// joint 2 by about 40 mrad, which the servo covers in well under 0.1 s.
+    fn default() -> Self {
+        Self { tolerance_rad: 0.005, poll_s: 0.01, timeout_s: 1.0 }
+    }
+}
+
+impl FingerWait {
+    /// Polls before the wait gives up (at least one).
+    fn polls(&self) -> usize {
+        let polls = (self.timeout_s / self.poll_s).ceil();
+        if polls.is_finite() && polls >= 1.0 { polls as usize } else { 1 }
+    }
+
+    /// Whether `measured` is within the tolerance of `targets`; a state without eight joints
+    /// never is.
+    fn reached(&self, measured: &JointState, targets: &GripperJoints) -> bool {
+        measured
+            .gripper_positions()
+            .is_some_and(|q| q.iter().zip(targets).all(|(q, t)| (q - t).abs() <= self.tolerance_rad))
+    }
 }
 
 /// The algorithms the states call.
@@ -366,7 +407,22 @@ impl Pipeline {
                 detail: format!("closing posture at {separation_m} m: {e}"),
             }
         })?;
-        self.cell.gripper.set_joint_targets(&q).map_err(device(State::Grasp))
+        self.cell.gripper.set_joint_targets(&q).map_err(device(State::Grasp))?;
+        self.wait_for_fingers(&q)
+    }
+
+    /// See [`FingerWait`].
+    fn wait_for_fingers(&mut self, targets: &GripperJoints) -> Result<(), PipelineError> {
+        let wait = self.config.finger_wait;
+        let at = device(State::Grasp);
+        for _ in 0..wait.polls() {
+            if wait.reached(&self.cell.gripper.joint_state().map_err(at)?, targets) {
+                return Ok(());
+            }
+            self.cell.clock.wait(wait.poll_s).map_err(at)?;
+        }
+        tracing::debug!(timeout_s = wait.timeout_s, "the fingers did not reach the closing step's posture");
+        Ok(())
     }
 
     /// See [`TactileClosing`]. Each sensor capture lets the fingers move for one frame, so the

@@ -42,17 +42,35 @@ impl Arm for ScriptedArm {
     }
 }
 
+/// Fingers that reach a new target on the `lag_polls`-th reading of the joints after it was
+/// commanded (0: at once), or never (`stalled`: as on an object the motor cannot push further);
+/// each reading that finds the fingers at a new target is logged.
 struct ScriptedGripper {
     log: Log,
     q: GripperJoints,
+    target: GripperJoints,
+    lag_polls: usize,
+    polls_left: usize,
+    stalled: bool,
 }
 
 impl Gripper for ScriptedGripper {
     fn joint_state(&mut self) -> Result<JointState, DeviceError> {
+        if self.q != self.target && !self.stalled {
+            self.polls_left = self.polls_left.saturating_sub(1);
+            if self.polls_left == 0 {
+                self.q = self.target;
+                note(&self.log, format!("gripper reached q2={:.6}", self.q[1]));
+            }
+        }
         Ok(JointState::from_positions(self.q.to_vec()))
     }
     fn set_joint_targets(&mut self, targets: &GripperJoints) -> Result<(), DeviceError> {
-        self.q = *targets;
+        self.target = *targets;
+        self.polls_left = self.lag_polls;
+        if self.lag_polls == 0 && !self.stalled {
+            self.q = *targets;
+        }
         note(&self.log, format!("gripper targets q2={:.6}", targets[1]));
         Ok(())
     }
@@ -162,11 +180,15 @@ impl GroundTruth for Truth {
     }
 }
 
+#[derive(Default)]
 struct Script {
     camera: Vec<bool>,
     right: Vec<Touch>,
     labels: Vec<u8>,
     fail_on_move: Option<usize>,
+    /// See [`ScriptedGripper`].
+    finger_lag_polls: usize,
+    fingers_stall: bool,
 }
 
 fn pipeline(script: Script, log: &Log) -> Pipeline {
@@ -181,7 +203,14 @@ fn pipeline(script: Script, log: &Log) -> Pipeline {
     };
     let cell = Cell {
         arm: Box::new(ScriptedArm { log: log.clone(), fail_on_move: script.fail_on_move, moves: 0 }),
-        gripper: Box::new(ScriptedGripper { log: log.clone(), q: open }),
+        gripper: Box::new(ScriptedGripper {
+            log: log.clone(),
+            q: open,
+            target: open,
+            lag_polls: script.finger_lag_polls,
+            polls_left: 0,
+            stalled: script.fingers_stall,
+        }),
         camera: Box::new(ScriptedCamera { adequate: script.camera.into() }),
         right_sensor: Box::new(sensor(script.right)),
         left_sensor: Box::new(sensor(vec![])),
@@ -203,6 +232,7 @@ fn pipeline(script: Script, log: &Log) -> Pipeline {
         contact_stop_force_n: 8.0,
         sense_wait_s: 0.3,
         tactile_closing: None,
+        finger_wait: FingerWait::default(),
         control_lost_frames: 1,
         max_detect_frames: 4,
         reject_labels: vec![21, 22],
@@ -235,8 +265,13 @@ const CENTRED: Touch = Touch::Dent { offset_rad: 0.0 };
 
 #[test]
 fn a_good_attempt_visits_every_state_and_sorts() {
-    let (record, next, log) =
-        run(Script { camera: vec![true], right: vec![CENTRED], labels: vec![5], fail_on_move: None });
+    let (record, next, log) = run(Script {
+        camera: vec![true],
+        right: vec![CENTRED],
+        labels: vec![5],
+        fail_on_move: None,
+        ..Script::default()
+    });
     use State::*;
     assert_eq!(states(&record), vec![Initial, Detect, ReadyForGrasp, Grasp, Control, Classification, Sort]);
     assert_eq!(record.outcome, Outcome::Sorted { label: 5 });
@@ -248,12 +283,18 @@ fn a_good_attempt_visits_every_state_and_sorts() {
 
 #[test]
 fn inadequate_depth_frames_keep_detecting() {
-    let (record, _, _) =
-        run(Script { camera: vec![false, false, true], right: vec![CENTRED], labels: vec![5], fail_on_move: None });
+    let (record, _, _) = run(Script {
+        camera: vec![false, false, true],
+        right: vec![CENTRED],
+        labels: vec![5],
+        fail_on_move: None,
+        ..Script::default()
+    });
     assert_eq!(record.states.iter().filter(|v| v.state == State::Detect).count(), 3);
     assert!(record.states[1].exit_reason.contains("inadequate"), "{}", record.states[1].exit_reason);
     assert_eq!(record.outcome, Outcome::Sorted { label: 5 });
-    let (stopped, _, log) = run(Script { camera: vec![false; 9], right: vec![], labels: vec![], fail_on_move: None });
+    let (stopped, _, log) =
+        run(Script { camera: vec![false; 9], right: vec![], labels: vec![], fail_on_move: None, ..Script::default() });
     assert!(
         matches!(stopped.outcome, Outcome::SafeStop { ref reason } if reason.contains("no usable depth frame after 4"))
     );
@@ -262,8 +303,13 @@ fn inadequate_depth_frames_keep_detecting() {
 
 #[test]
 fn a_failed_grasp_returns_to_detect() {
-    let (record, next, _) =
-        run(Script { camera: vec![true], right: vec![Touch::Nothing], labels: vec![], fail_on_move: None });
+    let (record, next, _) = run(Script {
+        camera: vec![true],
+        right: vec![Touch::Nothing],
+        labels: vec![],
+        fail_on_move: None,
+        ..Script::default()
+    });
     assert_eq!(record.outcome, Outcome::GraspFailed);
     assert_eq!(record.grasp_sensed, Some(false));
     assert_eq!(states(&record).last(), Some(&State::Grasp));
@@ -273,8 +319,13 @@ fn a_failed_grasp_returns_to_detect() {
 #[test]
 fn two_screws_or_a_plane_return_to_initial() {
     for label in [21, 22] {
-        let (record, next, log) =
-            run(Script { camera: vec![true], right: vec![CENTRED], labels: vec![label], fail_on_move: None });
+        let (record, next, log) = run(Script {
+            camera: vec![true],
+            right: vec![CENTRED],
+            labels: vec![label],
+            fail_on_move: None,
+            ..Script::default()
+        });
         assert_eq!(record.outcome, Outcome::Rejected { label });
         assert_eq!(states(&record).last(), Some(&State::Classification));
         assert_eq!(next, Start::Initial);
@@ -290,6 +341,7 @@ fn losing_the_object_during_control_returns_to_initial() {
         right: vec![off_centre, off_centre, Touch::Nothing],
         labels: vec![],
         fail_on_move: None,
+        ..Script::default()
     });
     assert_eq!(record.outcome, Outcome::LostInControl);
     assert_eq!(states(&record).last(), Some(&State::Control));
@@ -300,7 +352,13 @@ fn losing_the_object_during_control_returns_to_initial() {
 fn a_device_error_mid_run_ends_in_the_safe_stop_with_intact_records() {
     let log = Log::default();
     let mut p = pipeline(
-        Script { camera: vec![true; 4], right: vec![CENTRED], labels: vec![5, 5], fail_on_move: Some(7) },
+        Script {
+            camera: vec![true; 4],
+            right: vec![CENTRED],
+            labels: vec![5, 5],
+            fail_on_move: Some(7),
+            ..Script::default()
+        },
         &log,
     );
     let dir = tempfile::tempdir().unwrap();
@@ -340,6 +398,7 @@ fn tactile_closing_stops_at_the_first_sensed_contact_and_squeezes() {
         right: vec![nothing, nothing, nothing, CENTRED],
         labels: vec![5],
         fail_on_move: None,
+        ..Script::default()
     };
     let mut p = pipeline(script, &log);
     let closing = TactileClosing { step_m: 0.0005, squeeze_m: 0.001, ..TactileClosing::default() };
@@ -353,13 +412,70 @@ fn tactile_closing_stops_at_the_first_sensed_contact_and_squeezes() {
     );
 }
 
+/// The log entries of the closing, from its first command (40 mm) to `n` targets on.
+fn closing_entries(log: &Log, n: usize) -> Vec<String> {
+    let model = GripperModel::pinch().unwrap();
+    let first = format!("gripper targets q2={:.6}", model.facing_posture(0.040).unwrap()[1]);
+    let entries = log.lock().unwrap().clone();
+    let start = entries.iter().position(|e| *e == first).expect("closing starts at 40 mm");
+    let targets = entries[start..].iter().enumerate().filter(|(_, e)| e.starts_with("gripper targets"));
+    let end = targets.map(|(k, _)| start + k).nth(n).unwrap_or(entries.len());
+    entries[start..end].to_vec()
+}
+
+#[test]
+fn each_closing_step_waits_for_the_fingers_before_it_reads_the_sensor() {
+    let log = Log::default();
+    let nothing = Touch::Nothing;
+    let script = Script {
+        camera: vec![true],
+        right: vec![nothing, nothing, CENTRED],
+        labels: vec![5],
+        finger_lag_polls: 3,
+        ..Script::default()
+    };
+    let mut p = pipeline(script, &log);
+    p.config.tactile_closing = Some(TactileClosing::default());
+    let (record, _) = p.run_attempt(0, Start::Initial);
+    assert_eq!(record.outcome, Outcome::Sorted { label: 5 });
+    let entries = closing_entries(&log, 3);
+    let reached: Vec<String> = entries.iter().map(|e| e.replace("targets", "reached")).collect();
+    for k in [0, 2, 4] {
+        assert_eq!(entries[k + 1], reached[k], "step {k} is reached before the next is commanded: {entries:?}");
+    }
+    assert_eq!(entries.len(), 6, "40, 39 and 38 mm, each commanded and reached: {entries:?}");
+}
+
+#[test]
+fn fingers_stalled_on_an_object_end_the_wait_without_an_error() {
+    let log = Log::default();
+    let script = Script {
+        camera: vec![true],
+        right: vec![Touch::Nothing, CENTRED],
+        labels: vec![5],
+        fingers_stall: true,
+        ..Script::default()
+    };
+    let mut p = pipeline(script, &log);
+    p.config.tactile_closing = Some(TactileClosing::default());
+    let (record, _) = p.run_attempt(0, Start::Initial);
+    assert_eq!(record.outcome, Outcome::Sorted { label: 5 });
+    assert_closing_targets(&log, &[0.040, 0.039], "the pinch is sensed at 39 mm although no step was reached");
+    assert!(!log.lock().unwrap().iter().any(|e| e.starts_with("gripper reached")));
+}
+
 #[test]
 fn tactile_closing_ignores_the_pile_pressed_into_the_gels_underside() {
     let log = Log::default();
     let under = Touch::Dent { offset_rad: 70f64.to_radians() };
     let pinched = Touch::Dent { offset_rad: 20f64.to_radians() };
-    let script =
-        Script { camera: vec![true], right: vec![under, under, pinched, CENTRED], labels: vec![5], fail_on_move: None };
+    let script = Script {
+        camera: vec![true],
+        right: vec![under, under, pinched, CENTRED],
+        labels: vec![5],
+        fail_on_move: None,
+        ..Script::default()
+    };
     let mut p = pipeline(script, &log);
     p.config.tactile_closing = Some(TactileClosing { squeeze_m: 0.001, ..TactileClosing::default() });
     let (record, _) = p.run_attempt(0, Start::Initial);
@@ -382,6 +498,7 @@ fn the_default_closing_stops_where_it_senses_the_pinch() {
         right: vec![Touch::Nothing, pinched, CENTRED],
         labels: vec![5],
         fail_on_move: None,
+        ..Script::default()
     };
     let mut p = pipeline(script, &log);
     p.config.tactile_closing = Some(TactileClosing::default());
@@ -405,6 +522,7 @@ fn a_closing_on_both_fingertips_waits_for_the_left_one_too() {
             right: vec![nothing, pinched, pinched, CENTRED],
             labels: vec![5],
             fail_on_move: None,
+            ..Script::default()
         };
         let mut p = pipeline(script, &log);
         p.cell.left_sensor = Box::new(ScriptedSensor {
@@ -435,6 +553,7 @@ fn a_pinch_sensed_while_closing_but_not_after_the_lift_is_closed_on_again() {
         right: vec![nothing, pinched, nothing, nothing, pinched, CENTRED],
         labels: vec![5],
         fail_on_move: None,
+        ..Script::default()
     };
     let log = Log::default();
     let mut p = pipeline(script(), &log);
@@ -469,6 +588,7 @@ fn control_rides_out_frames_without_a_contact_up_to_its_limit() {
         right: vec![off_centre, off_centre, Touch::Nothing, Touch::Nothing, CENTRED],
         labels: vec![5],
         fail_on_move: None,
+        ..Script::default()
     };
     for (lost_frames, expected) in [(3, Outcome::Sorted { label: 5 }), (2, Outcome::LostInControl)] {
         let log = Log::default();
@@ -487,6 +607,7 @@ fn with_both_sensors_the_left_fingertip_leads_control_while_the_right_sees_nothi
         right: vec![off_centre, off_centre, Touch::Nothing, CENTRED],
         labels: vec![5],
         fail_on_move: None,
+        ..Script::default()
     };
     // Left captures: after the lift, then at the control step where the right sees nothing.
     for (both, left_at_loss, expected) in [
@@ -522,6 +643,7 @@ fn a_contact_at_the_edge_of_the_view_ends_the_rolling_and_goes_to_classification
             right: vec![off_centre, off_centre, near_edge],
             labels: vec![5],
             fail_on_move: None,
+            ..Script::default()
         },
         &log,
     );

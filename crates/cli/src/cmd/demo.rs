@@ -14,8 +14,8 @@ use nalgebra::{Isometry3, Translation3};
 use pinch_classify::{Classifier, ModelFiles};
 use pinch_control::{BowlRegion, GraspConfig, InHandConfig, InHandController};
 use pinch_pipeline::{
-    Algorithms, AttemptRecord, BinLayout, Cell, FrameSink, Outcome, Pipeline, PipelineConfig, RecordWriter, RunHeader,
-    RunReport, Start, TactileClosing, report,
+    Algorithms, AttemptRecord, BinLayout, Cell, FingerWait, FrameSink, Outcome, Pipeline, PipelineConfig, RecordWriter,
+    RunHeader, RunReport, Start, TactileClosing, report,
 };
 use pinch_sim::world::{PileSpec, SimCell, SimWorld, WorldConfig};
 use pinch_tactile::sensor::Calibration;
@@ -230,6 +230,7 @@ fn pipeline_config(world: &SimWorld, args: &Args, config: &DemoConfig) -> anyhow
         contact_stop_force_n: config.contact_stop_force_n,
         sense_wait_s: config.sense_wait_s,
         tactile_closing: closing(args, config),
+        finger_wait: FingerWait::default(),
         control_lost_frames: config.control_lost_frames,
         max_detect_frames: 5,
         reject_labels: REJECT_LABELS.to_vec(),
