@@ -96,9 +96,10 @@ pub struct PipelineConfig {
 /// How a step of the tactile closing waits for the fingers: until every measured joint is
 /// within `tolerance_rad` of its target, polling every `poll_s`, for at most `timeout_s`. A
 /// finger stalled on an object ends the wait at the timeout, not in an error: the closing then
-/// reads the sensors as the fingers stand. Reading a frame while the fingers still move would
-/// sense the dents the descent left, not the closing's (in simulation, on seed 0's 90-object
-/// pile, every closing stopped at its first step that way).
+/// reads the sensors as the fingers stand. A frame read while the fingers still move shows
+/// where they were, not where the step put them: the dents the descent left, or nothing while
+/// the commands ran ahead of the fingers (in simulation, on seed 0's 90-object pile, `pinch
+/// demo` sensed 0 of 8 grasps that way, and 5 of 8 with the wait).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct FingerWait {
@@ -425,11 +426,11 @@ impl Pipeline {
         Ok(())
     }
 
-    /// See [`TactileClosing`]. Each sensor capture lets the fingers move for one frame, so the
-    /// left fingertip, read after the right one has sensed a pinch, is a frame later. Contact is
-    /// a cluster inside the pinch cone on the right fingertip, and on the left one too with
-    /// [`TactileClosing::pinch_on_both_fingertips`] and `use_both_sensors`. Returns where the
-    /// closing stopped.
+    /// See [`TactileClosing`]. Each step waits for the fingers ([`FingerWait`]) before the right
+    /// fingertip is read; the left one, read after the right one has sensed a pinch, is a frame
+    /// later. Contact is a cluster inside the pinch cone on the right fingertip, and on the left
+    /// one too with [`TactileClosing::pinch_on_both_fingertips`] and `use_both_sensors`. Returns
+    /// where the closing stopped.
     fn close_until_sensed(&mut self, closing: &TactileClosing) -> Result<ClosingOutcome, PipelineError> {
         let closing = closing.for_sensors(self.config.use_both_sensors);
         let outcome = closing.close(

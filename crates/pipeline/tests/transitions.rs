@@ -242,6 +242,15 @@ fn pipeline(script: Script, log: &Log) -> Pipeline {
     Pipeline { cell, algorithms, config, frames: None }
 }
 
+/// One attempt of `script` with the tactile closing `closing`, and the devices' log.
+fn run_closing(script: Script, closing: TactileClosing) -> (AttemptRecord, Log) {
+    let log = Log::default();
+    let mut p = pipeline(script, &log);
+    p.config.tactile_closing = Some(closing);
+    let (record, _) = p.run_attempt(0, Start::Initial);
+    (record, log)
+}
+
 fn states(record: &AttemptRecord) -> Vec<State> {
     record.states.iter().map(|v| v.state).collect()
 }
@@ -265,13 +274,8 @@ const CENTRED: Touch = Touch::Dent { offset_rad: 0.0 };
 
 #[test]
 fn a_good_attempt_visits_every_state_and_sorts() {
-    let (record, next, log) = run(Script {
-        camera: vec![true],
-        right: vec![CENTRED],
-        labels: vec![5],
-        fail_on_move: None,
-        ..Script::default()
-    });
+    let (record, next, log) =
+        run(Script { camera: vec![true], right: vec![CENTRED], labels: vec![5], ..Script::default() });
     use State::*;
     assert_eq!(states(&record), vec![Initial, Detect, ReadyForGrasp, Grasp, Control, Classification, Sort]);
     assert_eq!(record.outcome, Outcome::Sorted { label: 5 });
@@ -283,18 +287,12 @@ fn a_good_attempt_visits_every_state_and_sorts() {
 
 #[test]
 fn inadequate_depth_frames_keep_detecting() {
-    let (record, _, _) = run(Script {
-        camera: vec![false, false, true],
-        right: vec![CENTRED],
-        labels: vec![5],
-        fail_on_move: None,
-        ..Script::default()
-    });
+    let (record, _, _) =
+        run(Script { camera: vec![false, false, true], right: vec![CENTRED], labels: vec![5], ..Script::default() });
     assert_eq!(record.states.iter().filter(|v| v.state == State::Detect).count(), 3);
     assert!(record.states[1].exit_reason.contains("inadequate"), "{}", record.states[1].exit_reason);
     assert_eq!(record.outcome, Outcome::Sorted { label: 5 });
-    let (stopped, _, log) =
-        run(Script { camera: vec![false; 9], right: vec![], labels: vec![], fail_on_move: None, ..Script::default() });
+    let (stopped, _, log) = run(Script { camera: vec![false; 9], right: vec![], labels: vec![], ..Script::default() });
     assert!(
         matches!(stopped.outcome, Outcome::SafeStop { ref reason } if reason.contains("no usable depth frame after 4"))
     );
@@ -303,13 +301,8 @@ fn inadequate_depth_frames_keep_detecting() {
 
 #[test]
 fn a_failed_grasp_returns_to_detect() {
-    let (record, next, _) = run(Script {
-        camera: vec![true],
-        right: vec![Touch::Nothing],
-        labels: vec![],
-        fail_on_move: None,
-        ..Script::default()
-    });
+    let (record, next, _) =
+        run(Script { camera: vec![true], right: vec![Touch::Nothing], labels: vec![], ..Script::default() });
     assert_eq!(record.outcome, Outcome::GraspFailed);
     assert_eq!(record.grasp_sensed, Some(false));
     assert_eq!(states(&record).last(), Some(&State::Grasp));
@@ -319,13 +312,8 @@ fn a_failed_grasp_returns_to_detect() {
 #[test]
 fn two_screws_or_a_plane_return_to_initial() {
     for label in [21, 22] {
-        let (record, next, log) = run(Script {
-            camera: vec![true],
-            right: vec![CENTRED],
-            labels: vec![label],
-            fail_on_move: None,
-            ..Script::default()
-        });
+        let (record, next, log) =
+            run(Script { camera: vec![true], right: vec![CENTRED], labels: vec![label], ..Script::default() });
         assert_eq!(record.outcome, Outcome::Rejected { label });
         assert_eq!(states(&record).last(), Some(&State::Classification));
         assert_eq!(next, Start::Initial);
@@ -340,7 +328,6 @@ fn losing_the_object_during_control_returns_to_initial() {
         camera: vec![true],
         right: vec![off_centre, off_centre, Touch::Nothing],
         labels: vec![],
-        fail_on_move: None,
         ..Script::default()
     });
     assert_eq!(record.outcome, Outcome::LostInControl);
@@ -391,19 +378,15 @@ fn grasp_visit(record: &AttemptRecord) -> &pinch_pipeline::StateVisit {
 
 #[test]
 fn tactile_closing_stops_at_the_first_sensed_contact_and_squeezes() {
-    let log = Log::default();
     let nothing = Touch::Nothing;
     let script = Script {
         camera: vec![true],
         right: vec![nothing, nothing, nothing, CENTRED],
         labels: vec![5],
-        fail_on_move: None,
         ..Script::default()
     };
-    let mut p = pipeline(script, &log);
     let closing = TactileClosing { step_m: 0.0005, squeeze_m: 0.001, ..TactileClosing::default() };
-    p.config.tactile_closing = Some(closing);
-    let (record, _) = p.run_attempt(0, Start::Initial);
+    let (record, log) = run_closing(script, closing);
     assert_eq!(record.outcome, Outcome::Sorted { label: 5 });
     assert_closing_targets(
         &log,
@@ -425,7 +408,6 @@ fn closing_entries(log: &Log, n: usize) -> Vec<String> {
 
 #[test]
 fn each_closing_step_waits_for_the_fingers_before_it_reads_the_sensor() {
-    let log = Log::default();
     let nothing = Touch::Nothing;
     let script = Script {
         camera: vec![true],
@@ -434,9 +416,7 @@ fn each_closing_step_waits_for_the_fingers_before_it_reads_the_sensor() {
         finger_lag_polls: 3,
         ..Script::default()
     };
-    let mut p = pipeline(script, &log);
-    p.config.tactile_closing = Some(TactileClosing::default());
-    let (record, _) = p.run_attempt(0, Start::Initial);
+    let (record, log) = run_closing(script, TactileClosing::default());
     assert_eq!(record.outcome, Outcome::Sorted { label: 5 });
     let entries = closing_entries(&log, 3);
     let reached: Vec<String> = entries.iter().map(|e| e.replace("targets", "reached")).collect();
@@ -448,7 +428,6 @@ fn each_closing_step_waits_for_the_fingers_before_it_reads_the_sensor() {
 
 #[test]
 fn fingers_stalled_on_an_object_end_the_wait_without_an_error() {
-    let log = Log::default();
     let script = Script {
         camera: vec![true],
         right: vec![Touch::Nothing, CENTRED],
@@ -456,9 +435,7 @@ fn fingers_stalled_on_an_object_end_the_wait_without_an_error() {
         fingers_stall: true,
         ..Script::default()
     };
-    let mut p = pipeline(script, &log);
-    p.config.tactile_closing = Some(TactileClosing::default());
-    let (record, _) = p.run_attempt(0, Start::Initial);
+    let (record, log) = run_closing(script, TactileClosing::default());
     assert_eq!(record.outcome, Outcome::Sorted { label: 5 });
     assert_closing_targets(&log, &[0.040, 0.039], "the pinch is sensed at 39 mm although no step was reached");
     assert!(!log.lock().unwrap().iter().any(|e| e.starts_with("gripper reached")));
@@ -466,19 +443,15 @@ fn fingers_stalled_on_an_object_end_the_wait_without_an_error() {
 
 #[test]
 fn tactile_closing_ignores_the_pile_pressed_into_the_gels_underside() {
-    let log = Log::default();
     let under = Touch::Dent { offset_rad: 70f64.to_radians() };
     let pinched = Touch::Dent { offset_rad: 20f64.to_radians() };
     let script = Script {
         camera: vec![true],
         right: vec![under, under, pinched, CENTRED],
         labels: vec![5],
-        fail_on_move: None,
         ..Script::default()
     };
-    let mut p = pipeline(script, &log);
-    p.config.tactile_closing = Some(TactileClosing { squeeze_m: 0.001, ..TactileClosing::default() });
-    let (record, _) = p.run_attempt(0, Start::Initial);
+    let (record, log) = run_closing(script, TactileClosing { squeeze_m: 0.001, ..TactileClosing::default() });
     assert_eq!(record.outcome, Outcome::Sorted { label: 5 });
     assert_closing_targets(
         &log,
@@ -491,18 +464,14 @@ fn tactile_closing_ignores_the_pile_pressed_into_the_gels_underside() {
 
 #[test]
 fn the_default_closing_stops_where_it_senses_the_pinch() {
-    let log = Log::default();
     let pinched = Touch::Dent { offset_rad: 20f64.to_radians() };
     let script = Script {
         camera: vec![true],
         right: vec![Touch::Nothing, pinched, CENTRED],
         labels: vec![5],
-        fail_on_move: None,
         ..Script::default()
     };
-    let mut p = pipeline(script, &log);
-    p.config.tactile_closing = Some(TactileClosing::default());
-    let (record, _) = p.run_attempt(0, Start::Initial);
+    let (record, log) = run_closing(script, TactileClosing::default());
     assert_eq!(record.outcome, Outcome::Sorted { label: 5 });
     assert_closing_targets(&log, &[0.040, 0.039, 0.039], "one empty frame, pinch at 39 mm, held there");
     let grasp = grasp_visit(&record);
@@ -521,7 +490,6 @@ fn a_closing_on_both_fingertips_waits_for_the_left_one_too() {
             camera: vec![true],
             right: vec![nothing, pinched, pinched, CENTRED],
             labels: vec![5],
-            fail_on_move: None,
             ..Script::default()
         };
         let mut p = pipeline(script, &log);
@@ -552,13 +520,9 @@ fn a_pinch_sensed_while_closing_but_not_after_the_lift_is_closed_on_again() {
         camera: vec![true],
         right: vec![nothing, pinched, nothing, nothing, pinched, CENTRED],
         labels: vec![5],
-        fail_on_move: None,
         ..Script::default()
     };
-    let log = Log::default();
-    let mut p = pipeline(script(), &log);
-    p.config.tactile_closing = Some(TactileClosing::default());
-    let (record, _) = p.run_attempt(0, Start::Initial);
+    let (record, log) = run_closing(script(), TactileClosing::default());
     assert_eq!(record.outcome, Outcome::Sorted { label: 5 });
     assert_closing_targets(&log, &[0.040, 0.039, 0.039], "pinch at 39 mm");
     let model = GripperModel::pinch().unwrap();
@@ -574,9 +538,7 @@ fn a_pinch_sensed_while_closing_but_not_after_the_lift_is_closed_on_again() {
     let grasp = grasp_visit(&record);
     assert!(grasp.exit_reason.contains("closed again (pinch contact at 37.0 mm)"), "{}", grasp.exit_reason);
 
-    let mut p = pipeline(script(), &Log::default());
-    p.config.tactile_closing = Some(TactileClosing { regrip_after_lift: false, ..TactileClosing::default() });
-    let (record, _) = p.run_attempt(0, Start::Initial);
+    let (record, _) = run_closing(script(), TactileClosing { regrip_after_lift: false, ..TactileClosing::default() });
     assert_eq!(record.outcome, Outcome::GraspFailed, "without the regrip the light hold is a failed grasp");
 }
 
@@ -587,7 +549,6 @@ fn control_rides_out_frames_without_a_contact_up_to_its_limit() {
         camera: vec![true],
         right: vec![off_centre, off_centre, Touch::Nothing, Touch::Nothing, CENTRED],
         labels: vec![5],
-        fail_on_move: None,
         ..Script::default()
     };
     for (lost_frames, expected) in [(3, Outcome::Sorted { label: 5 }), (2, Outcome::LostInControl)] {
@@ -606,7 +567,6 @@ fn with_both_sensors_the_left_fingertip_leads_control_while_the_right_sees_nothi
         camera: vec![true],
         right: vec![off_centre, off_centre, Touch::Nothing, CENTRED],
         labels: vec![5],
-        fail_on_move: None,
         ..Script::default()
     };
     // Left captures: after the lift, then at the control step where the right sees nothing.
@@ -642,7 +602,6 @@ fn a_contact_at_the_edge_of_the_view_ends_the_rolling_and_goes_to_classification
             camera: vec![true],
             right: vec![off_centre, off_centre, near_edge],
             labels: vec![5],
-            fail_on_move: None,
             ..Script::default()
         },
         &log,
