@@ -361,12 +361,16 @@ fn a_device_error_mid_run_ends_in_the_safe_stop_with_intact_records() {
     assert!(log.lock().unwrap().contains(&"gripper safe stop".to_string()));
 }
 
+/// The log entry of a gripper command that faces the fingertips `separation_m` apart.
+fn target_entry(separation_m: f64) -> String {
+    let model = GripperModel::pinch().unwrap();
+    format!("gripper targets q2={:.6}", model.facing_posture(separation_m).unwrap()[1])
+}
+
 /// Asserts that the gripper's targets, from the closing's first command on, face the fingertips
 /// at `separations_m` in turn.
 fn assert_closing_targets(log: &Log, separations_m: &[f64], why: &str) {
-    let model = GripperModel::pinch().unwrap();
-    let q2 = |s: f64| format!("gripper targets q2={:.6}", model.facing_posture(s).unwrap()[1]);
-    let expected: Vec<String> = separations_m.iter().map(|&s| q2(s)).collect();
+    let expected: Vec<String> = separations_m.iter().map(|&s| target_entry(s)).collect();
     let entries = log.lock().unwrap().clone();
     let start = entries.iter().position(|e| *e == expected[0]).expect("closing starts at 40 mm");
     assert_eq!(entries[start..start + expected.len()], expected[..], "{why}");
@@ -397,8 +401,7 @@ fn tactile_closing_stops_at_the_first_sensed_contact_and_squeezes() {
 
 /// The log entries of the closing, from its first command (40 mm) to `n` targets on.
 fn closing_entries(log: &Log, n: usize) -> Vec<String> {
-    let model = GripperModel::pinch().unwrap();
-    let first = format!("gripper targets q2={:.6}", model.facing_posture(0.040).unwrap()[1]);
+    let first = target_entry(0.040);
     let entries = log.lock().unwrap().clone();
     let start = entries.iter().position(|e| *e == first).expect("closing starts at 40 mm");
     let targets = entries[start..].iter().enumerate().filter(|(_, e)| e.starts_with("gripper targets"));
@@ -525,14 +528,12 @@ fn a_pinch_sensed_while_closing_but_not_after_the_lift_is_closed_on_again() {
     let (record, log) = run_closing(script(), TactileClosing::default());
     assert_eq!(record.outcome, Outcome::Sorted { label: 5 });
     assert_closing_targets(&log, &[0.040, 0.039, 0.039], "pinch at 39 mm");
-    let model = GripperModel::pinch().unwrap();
-    let q2 = |s: f64| format!("gripper targets q2={:.6}", model.facing_posture(s).unwrap()[1]);
     let entries = log.lock().unwrap().clone();
-    let closing = entries.iter().position(|e| *e == q2(0.040)).unwrap();
+    let closing = entries.iter().position(|e| *e == target_entry(0.040)).unwrap();
     let lifted = closing + entries[closing..].iter().position(|e| e.starts_with("move")).unwrap();
     assert_eq!(
         entries[lifted + 1..lifted + 4],
-        [q2(0.038), q2(0.037), q2(0.037)],
+        [target_entry(0.038), target_entry(0.037), target_entry(0.037)],
         "nothing after the lift: closed again from 38 mm to a pinch at 37 mm"
     );
     let grasp = grasp_visit(&record);
