@@ -17,21 +17,29 @@
 //! across a gap of several radii can only be an object's own body holding the gel down.
 //! [`PieceJoin`] asks the saddle to exceed a ratio of the deeper cluster's depth that falls with
 //! the gap over the larger cluster's equivalent contact radius (from its PCA): 0.52 for clusters
-//! that touch, 0.12 less per radius of gap, never under 0.40, and no join across 5 mm or more.
+//! that touch, 0.12 less per radius of gap, never under 0.40, and no join across 6 mm or more.
+//! Two groups that each hold a contact wider than 4 mm in equivalent radius are never joined:
+//! the pieces of one object are partial contacts, a head's bearing rim, a tip, a stretch of wire,
+//! while a flat object pressed deep (a washer, a nut, a button) makes one whole contact that wide,
+//! and two of them side by side leave a col as deep as any piece's.
 //!
 //! Those numbers were fitted to the rendered scenes of `tests/perception_render.rs` (1–4 objects
 //! whose contacts lie at least 2 mm apart), 500 of seed 2024 and 500 of seed 2025: 4605 cluster
 //! pairs, 634 of them pieces of one object. Where the two kinds of pair overlap, pieces of one
 //! object at 0.41–0.52 of the deeper piece's depth and two objects at 0.38–0.49, 1.5–5 mm apart,
 //! the contacts tell them apart: pieces of one object are the head, tip or wire of a screw or a
-//! clip, at most 3.7 mm in equivalent radius, and the two objects whose col is that deep are
-//! mostly flat (washers, nuts, tablets), 3.4–8.9 mm. The rule counts 498 and 497 of those 500
-//! scenes right, and 492 of 500 scenes of seed 2026, which no fit saw (98.4 %; DBSCAN alone
-//! 342). One ratio at every gap, 0.44 ([`PieceJoin::constant`]), counts 476 and 477 of the
-//! fitted sets right; a ratio falling with the gap in millimetres rather than radii, 495, 491
-//! and 488. What is left is mostly label 9, the 1/4"-28 screw whose 12.5 mm head holds its shank
-//! off the gel (its pieces' saddles lie at 0.41–0.43 of their depth), and two flat objects
-//! pressed deep side by side.
+//! clip, at most 3.74 mm in equivalent radius over 2000 scenes (the paper clip's wire), and the
+//! two objects whose col is that deep are mostly flat, 3.4–8.9 mm. The ratio alone (no join
+//! across 5 mm, no radius bound) counted 498 and 497 of those 500 scenes right and 492 of seed
+//! 2026; its misses there were label 9, the 1/4"-28 screw whose 12.5 mm head holds its shank
+//! off the gel, with head and tip 5.2–5.8 mm apart, and pairs of flat objects pressed deep. The
+//! 6 mm gap and the 4 mm radius bound came from reading those misses, so seed 2026 is no longer
+//! unseen; seeds 2027 and 2028 are. The rule now counts 499, 499 and 496 of seeds 2024–2026 right,
+//! and 497 and 497 of 2027 and 2028 (99.4 %; DBSCAN alone 326 and 337). One ratio at every gap,
+//! 0.44 ([`PieceJoin::constant`]), counted 476 and 477 of the fitted sets right; a ratio falling
+//! with the gap in millimetres rather than radii, 495, 491 and 488 (seeds 2024–2026). Tried and
+//! left out: asking 0.02–0.03 less of an elongated piece whose long axis points at the other
+//! (a shank at its head), one or two more scenes per 500.
 //!
 //! The pairs are joined deepest saddle first, as a rising water level would merge the dents,
 //! and a joined group is measured as one: its depth is its deepest piece's, its gap to another
@@ -64,18 +72,34 @@ pub struct PieceJoin {
     pub min_ratio: f64,
     /// Clusters this far apart or farther are never joined, metres; > 0 (may be infinite).
     pub max_gap_m: f64,
+    /// Two groups that each hold a contact wider than this (equivalent contact radius) are two
+    /// objects, metres; > 0 (may be infinite). The pieces of one object are partial contacts,
+    /// a head's rim, a tip, a stretch of wire; a whole flat contact this wide is one piece.
+    pub max_piece_radius_m: f64,
 }
 
 impl Default for PieceJoin {
     fn default() -> Self {
-        Self { ratio_at_touch: 0.52, ratio_drop_per_radius: 0.12, min_ratio: 0.40, max_gap_m: 0.005 }
+        Self {
+            ratio_at_touch: 0.52,
+            ratio_drop_per_radius: 0.12,
+            min_ratio: 0.40,
+            max_gap_m: 0.006,
+            max_piece_radius_m: 0.004,
+        }
     }
 }
 
 impl PieceJoin {
     /// One ratio at every gap: the rule of a single saddle ratio.
     pub fn constant(ratio: f64) -> Self {
-        Self { ratio_at_touch: ratio, ratio_drop_per_radius: 0.0, min_ratio: ratio, max_gap_m: f64::INFINITY }
+        Self {
+            ratio_at_touch: ratio,
+            ratio_drop_per_radius: 0.0,
+            min_ratio: ratio,
+            max_gap_m: f64::INFINITY,
+            max_piece_radius_m: f64::INFINITY,
+        }
     }
 
     /// The fraction of the deeper cluster's depth that the saddle must exceed for clusters
@@ -102,6 +126,9 @@ impl PieceJoin {
         }
         if self.max_gap_m.is_nan() || self.max_gap_m <= 0.0 {
             return Some(("max_gap_m", "must be > 0 m (it may be inf)"));
+        }
+        if self.max_piece_radius_m.is_nan() || self.max_piece_radius_m <= 0.0 {
+            return Some(("max_piece_radius_m", "must be > 0 m (it may be inf)"));
         }
         None
     }
@@ -311,7 +338,8 @@ const LEVEL_STEP_M: f32 = 1e-5;
 /// two groups join when their saddle passes `rule` for the deepest and widest of their clusters
 /// (`depths_m`, `radii_m`: equivalent contact radii) and the gap between their nearest clusters.
 /// `gap_m(a, b)` measures clusters a and b; it is asked only for pairs whose saddle could pass
-/// at some gap. A pair refused is not asked again: a join only deepens, widens and brings
+/// at some gap. Two groups that each hold a cluster wider than `max_piece_radius_m` never join.
+/// A pair refused is not asked again: a join only deepens, widens and brings
 /// groups closer, which asks more of a saddle, except that a pair refused for lying
 /// `max_gap_m` apart is not retried when a join brings its groups nearer (later, shallower
 /// pairs of the same groups are).
@@ -338,7 +366,11 @@ pub(crate) fn groups(
         let (xs, ys) = (members(ga), members(gb));
         let depth = xs.iter().chain(&ys).map(|&k| depths_m[k]).fold(f32::NEG_INFINITY, f32::max);
         let level = saddle[a * n + b];
-        if f64::from(level) <= rule.min_ratio * f64::from(depth) {
+        let widest = |group: &[usize]| group.iter().map(|&k| radii_m[k]).fold(0.0, f32::max);
+        let (widest_x, widest_y) = (widest(&xs), widest(&ys));
+        if f64::from(level) <= rule.min_ratio * f64::from(depth)
+            || f64::from(widest_x.min(widest_y)) > rule.max_piece_radius_m
+        {
             continue;
         }
         let mut gap = f32::INFINITY;
@@ -351,8 +383,7 @@ pub(crate) fn groups(
                 gap = gap.min(*at);
             }
         }
-        let radius = xs.iter().chain(&ys).map(|&k| radii_m[k]).fold(0.0, f32::max);
-        let ratio = rule.required_ratio(f64::from(gap), f64::from(radius));
+        let ratio = rule.required_ratio(f64::from(gap), f64::from(widest_x.max(widest_y)));
         if ratio.is_some_and(|ratio| f64::from(level) > ratio * f64::from(depth)) {
             let (keep, gone) = (ga.min(gb), ga.max(gb));
             group.iter_mut().filter(|g| **g == gone).for_each(|g| *g = keep);
@@ -478,18 +509,32 @@ mod tests {
         assert!((at(0.0).unwrap() - 0.52).abs() < 1e-12);
         assert!((at(2.0).unwrap() - 0.46).abs() < 1e-12, "half a contact radius apart");
         assert_eq!(at(4.5), Some(0.40), "never below min_ratio");
-        assert_eq!(at(5.0), None, "5 mm apart: never one contact");
-        // A 2.15 mm saddle under 4.5 mm dents of 4 mm radius: 0.478 of the depth, enough 3 mm
+        assert_eq!(at(5.5), Some(0.40), "the 1/4\"-28's head and tip lie up to 5.8 mm apart");
+        assert_eq!(at(6.0), None, "6 mm apart: never one contact");
+        // A 2.15 mm saddle under 4.5 mm dents of 3.9 mm radius: 0.478 of the depth, enough 3 mm
         // apart (0.43 asked), not 1 mm apart (0.49 asked).
         let s = [0.0, 2.15e-3, 0.0, 0.0];
-        let wide = [4e-3; 2];
+        let wide = [3.9e-3; 2];
         assert_eq!(groups(&s, &[4.5e-3; 2], &wide, &rule, |_, _| 3e-3), [0, 0]);
         assert_eq!(groups(&s, &[4.5e-3; 2], &wide, &rule, |_, _| 1e-3), [0, 1]);
-        // 2 mm under them, 3 mm apart: pieces of 1 mm radius join (0.40 asked), contacts of
-        // 6 mm radius, whose skirts reach farther, do not (0.46 asked).
+        // 2 mm under them, 3 mm apart: pieces of 1 mm radius join (0.40 asked); a piece beside a
+        // contact of 6 mm radius, whose skirt reaches farther, does not (0.46 asked).
         let s = [0.0, 2.0e-3, 0.0, 0.0];
         assert_eq!(groups(&s, &[4.5e-3; 2], &[1e-3; 2], &rule, |_, _| 3e-3), [0, 0]);
-        assert_eq!(groups(&s, &[4.5e-3; 2], &[6e-3; 2], &rule, |_, _| 3e-3), [0, 1]);
+        assert_eq!(groups(&s, &[4.5e-3; 2], &[6e-3, 1e-3], &rule, |_, _| 3e-3), [0, 1]);
+        let unbounded = PieceJoin { max_piece_radius_m: f64::INFINITY, ..rule };
+        assert_eq!(groups(&s, &[4.5e-3; 2], &[6e-3; 2], &unbounded, |_, _| 3e-3), [0, 1], "by the ratio alone");
+    }
+
+    #[test]
+    fn two_wide_contacts_never_join_but_a_wide_one_takes_a_narrow_piece() {
+        // A 2.8 mm saddle under 5 mm dents 1 mm apart: 0.56 of the depth, more than any gap asks.
+        let (s, depths, apart) = ([0.0, 2.8e-3, 0.0, 0.0], [5e-3; 2], |_: usize, _: usize| 1e-3);
+        let rule = PieceJoin::default();
+        assert_eq!(groups(&s, &depths, &[4.5e-3, 4.2e-3], &rule, apart), [0, 1], "two flat contacts side by side");
+        assert_eq!(groups(&s, &depths, &[4.5e-3, 2e-3], &rule, apart), [0, 0], "a head and the tip beside it");
+        let unbounded = PieceJoin { max_piece_radius_m: f64::INFINITY, ..rule };
+        assert_eq!(groups(&s, &depths, &[4.5e-3, 4.2e-3], &unbounded, apart), [0, 0]);
     }
 
     #[test]
@@ -539,9 +584,10 @@ mod tests {
             PieceJoin { ratio_drop_per_radius: -1.0, ..PieceJoin::default() },
             PieceJoin { min_ratio: 0.6, ..PieceJoin::default() },
             PieceJoin { max_gap_m: f64::NAN, ..PieceJoin::default() },
+            PieceJoin { max_piece_radius_m: 0.0, ..PieceJoin::default() },
         ];
         let names: Vec<_> = bad.iter().map(|r| r.invalid_field().unwrap().0).collect();
-        assert_eq!(names, ["ratio_at_touch", "ratio_drop_per_radius", "min_ratio", "max_gap_m"]);
+        assert_eq!(names, ["ratio_at_touch", "ratio_drop_per_radius", "min_ratio", "max_gap_m", "max_piece_radius_m"]);
         assert_eq!(PieceJoin::default().invalid_field(), None);
         assert_eq!(PieceJoin::constant(0.44).invalid_field(), None);
     }

@@ -25,11 +25,12 @@
 //! of the 797 objects deformed in one piece. Long axis within 1.6° for the screws, the capsule and
 //! the dowel pin (the 32 of 57 single elongated objects seen as one cluster). With the pieces of a
 //! contact joined (`PerceptionConfig::join_pieces`, `pinch_tactile::saddle`, whose rule was fitted
-//! to these scenes and to those of seed 2025): 498 of 500 right (99.6 %), 99.8 % of the 1243
-//! centroids of the scenes counted right within 0.5 mm (max 0.73 mm), long axis within 1.6° for
-//! all 57 single elongated objects. On seed 2026, which no fit saw: 492 of 500 (98.4 %; DBSCAN
-//! alone 342), 99.3 % of 1226 centroids within 0.5 mm, long axis within 1.4°. The assertions
-//! below are floors under these figures.
+//! to these scenes and to those of seed 2025, and bounded after reading the misses of seed 2026):
+//! 499 of 500 right (99.8 %), 99.8 % of the 1246 centroids of the scenes counted right within
+//! 0.5 mm (max 0.73 mm), long axis within 1.6° for all 57 single elongated objects. On seeds 2027
+//! and 2028, which no choice saw: 497 and 497 of 500 (99.4 %; DBSCAN alone 326 and 337), 99.7 %
+//! and 99.9 % of the centroids within 0.5 mm, long axis within 1.4°. The assertions below are
+//! floors under these figures; with `PINCH_PRESSES=500` the joined floor is the 99 %.
 //!
 //! On the earlier single stream of scenes (68.0 %, 94.6 % one-piece), the pieces were measured
 //! apart: the bottleneck deformation between two pieces of one object, 1.9–3.0 mm, and between
@@ -54,7 +55,7 @@ const MIN_RIGHT_COUNT: f64 = 0.6;
 /// The same over the scenes where every object's deformed region is one piece at DBSCAN's eps.
 const MIN_RIGHT_COUNT_ONE_PIECE: f64 = 0.9;
 /// Fraction of scenes counted right with the pieces of a contact joined (`PieceJoin::default()`).
-const MIN_RIGHT_COUNT_JOINED: f64 = 0.97;
+const MIN_RIGHT_COUNT_JOINED: f64 = 0.99;
 /// Fraction of those scenes' objects whose centroid lies within 0.5 mm of the truth.
 const MIN_WITHIN_HALF_MM_JOINED: f64 = 0.98;
 /// Fraction of correctly counted objects whose centroid must lie within 0.5 mm of the truth.
