@@ -481,14 +481,7 @@ impl Perceiver {
         if let Some(rule) = &self.config.join_pieces
             && members.len() >= 2
         {
-            let depths: Vec<f32> =
-                members.iter().map(|points| deformation_depth_m(points, &input.deformation)).collect();
-            // Two clusters join only through a saddle above min_ratio × the deeper one's depth, so
-            // none below min_ratio × the second-shallowest depth can: the field stops there.
-            let mut sorted = depths.clone();
-            sorted.sort_by(f32::total_cmp);
-            let field = field((rule.min_ratio as f32 * sorted[1]).max(0.0));
-            members = self.join_pieces(members, &depths, &input, &field, rule);
+            members = self.join_pieces(members, &input, field, rule);
         }
         // Largest first; a stable sort keeps DBSCAN's order among equal sizes.
         let mut ranked: Vec<usize> = (0..members.len()).collect();
@@ -523,33 +516,47 @@ impl Perceiver {
 
     /// Joins the clusters that are pieces of one contact ([`crate::saddle`]); a joined cluster
     /// keeps the place of its lowest-numbered piece and lists its points in ascending order.
+    /// `field(floor)` builds the deformation field above `floor`; it is not built when no two
+    /// clusters lie near enough to join.
     fn join_pieces(
         &self,
         members: Vec<Vec<u32>>,
-        depths: &[f32],
         input: &SampledPoints,
-        field: &DeformationField,
+        field: impl FnOnce(f32) -> DeformationField,
         rule: &PieceJoin,
     ) -> Vec<Vec<u32>> {
-        let seeds: Vec<(u32, usize)> = members
-            .iter()
-            .enumerate()
-            .flat_map(|(k, points)| points.iter().map(move |&i| (i, k)))
-            .filter_map(|(i, k)| self.pixel_index(input.pixels[i as usize]).map(|pixel| (pixel, k)))
-            .collect();
-        let saddles = saddle::saddles(field, &seeds, members.len());
-        if saddles.iter().all(|&s| s == 0.0) {
-            // No two clusters meet above the floor: nothing to measure or join.
-            return members;
-        }
+        let depths: Vec<f32> = members.iter().map(|points| deformation_depth_m(points, &input.deformation)).collect();
         let points: Vec<Vec<Point3<f32>>> =
             members.iter().map(|m| m.iter().map(|&i| input.points[i as usize]).collect()).collect();
         let radii: Vec<f32> = points
             .iter()
             .map(|p| pca3(p.iter().map(|q| q.cast::<f64>())).map_or(0.0, |pca| pca.equivalent_radius_m() as f32))
             .collect();
-        let gap = |a: usize, b: usize| saddle::nearest_distance_m(&points[a], &points[b]);
-        let group = saddle::groups(&saddles, depths, &radii, rule, gap);
+        let n = members.len();
+        let mut gaps = vec![f32::NAN; n * n];
+        let mut gap = |a: usize, b: usize| {
+            let at = &mut gaps[a.min(b) * n + a.max(b)];
+            if at.is_nan() {
+                *at = saddle::nearest_distance_m(&points[a], &points[b]);
+            }
+            *at
+        };
+        let Some(floor) = saddle::join_floor(&depths, &radii, rule, &mut gap) else {
+            return members;
+        };
+        let field = field(floor);
+        let seeds: Vec<(u32, usize)> = members
+            .iter()
+            .enumerate()
+            .flat_map(|(k, points)| points.iter().map(move |&i| (i, k)))
+            .filter_map(|(i, k)| self.pixel_index(input.pixels[i as usize]).map(|pixel| (pixel, k)))
+            .collect();
+        let saddles = saddle::saddles(&field, &seeds, n);
+        if saddles.iter().all(|&s| s == 0.0) {
+            // No two clusters meet above the floor: nothing to join.
+            return members;
+        }
+        let group = saddle::groups(&saddles, &depths, &radii, rule, gap);
         let mut joined: Vec<Vec<u32>> = vec![Vec::new(); members.len()];
         for (k, points) in members.into_iter().enumerate() {
             joined[group[k]].extend(points);

@@ -195,6 +195,36 @@ impl DeformationField {
     }
 }
 
+/// The level below which no two of the clusters can join under `rule`, metres, or None when no
+/// two can join at all: `min_ratio` × the deeper depth of the shallowest pair that lies nearer
+/// than `max_gap_m` (`gap_m(a, b)`) and is not two contacts wider than `max_piece_radius_m`.
+/// Every join of two groups passes through such a pair, their nearest clusters, of which one
+/// lies in a group no wider than the bound, and asks its saddle to exceed `min_ratio` × the
+/// joined depth, no less than that pair's deeper depth. So the saddles need only the field above
+/// this level, and none when it is None. `gap_m` is asked only for pairs that could lower it.
+pub(crate) fn join_floor(
+    depths_m: &[f32],
+    radii_m: &[f32],
+    rule: &PieceJoin,
+    mut gap_m: impl FnMut(usize, usize) -> f32,
+) -> Option<f32> {
+    let n = depths_m.len();
+    let wide = |k: usize| f64::from(radii_m[k]) > rule.max_piece_radius_m;
+    let mut shallowest: Option<f32> = None;
+    for a in 0..n {
+        for b in a + 1..n {
+            let deeper = depths_m[a].max(depths_m[b]);
+            if (wide(a) && wide(b)) || shallowest.is_some_and(|s| deeper >= s) {
+                continue;
+            }
+            if f64::from(gap_m(a, b)) < rule.max_gap_m {
+                shallowest = Some(deeper);
+            }
+        }
+    }
+    shallowest.map(|depth| (rule.min_ratio as f32 * depth).max(0.0))
+}
+
 /// For every pair of the `cluster_count` clusters, the saddle δ between them in metres, 0 where
 /// they never meet above the field's floor: an n × n matrix, row-major, of which only the entries
 /// (a, b) with a < b are set. `seeds` gives each cluster's pixels (v·image_width + u).
@@ -535,6 +565,19 @@ mod tests {
         assert_eq!(groups(&s, &depths, &[4.5e-3, 2e-3], &rule, apart), [0, 0], "a head and the tip beside it");
         let unbounded = PieceJoin { max_piece_radius_m: f64::INFINITY, ..rule };
         assert_eq!(groups(&s, &depths, &[4.5e-3, 4.2e-3], &unbounded, apart), [0, 0]);
+    }
+
+    #[test]
+    fn the_floor_is_that_of_the_shallowest_pair_that_could_join() {
+        let rule = PieceJoin::default();
+        let depths = [5e-3, 4e-3, 3.5e-3];
+        // 0–1 and 1–2 lie 2 mm apart, 0–2 8 mm: the shallowest pair that can join is 1–2.
+        let gaps = |a: usize, b: usize| if (a, b) == (0, 2) { 8e-3 } else { 2e-3 };
+        assert_eq!(join_floor(&depths, &[2e-3; 3], &rule, gaps), Some(0.40 * 4e-3));
+        // With 1 and 2 both wide contacts, only 0–1 is left.
+        assert_eq!(join_floor(&depths, &[2e-3, 5e-3, 5e-3], &rule, gaps), Some(0.40 * 5e-3));
+        assert_eq!(join_floor(&depths, &[2e-3; 3], &rule, |_, _| 7e-3), None, "all too far apart");
+        assert_eq!(join_floor(&depths, &[5e-3; 3], &rule, gaps), None, "all wide");
     }
 
     #[test]
