@@ -368,7 +368,8 @@ const LEVEL_STEP_M: f32 = 1e-5;
 /// two groups join when their saddle passes `rule` for the deepest and widest of their clusters
 /// (`depths_m`, `radii_m`: equivalent contact radii) and the gap between their nearest clusters.
 /// `gap_m(a, b)` measures clusters a and b; it is asked only for pairs whose saddle could pass
-/// at some gap. Two groups that each hold a cluster wider than `max_piece_radius_m` never join.
+/// at some gap, and may be asked again for the same pair (the caller keeps what it measured).
+/// Two groups that each hold a cluster wider than `max_piece_radius_m` never join.
 /// A pair refused is not asked again: a join only deepens, widens and brings
 /// groups closer, which asks more of a saddle, except that a pair refused for lying
 /// `max_gap_m` apart is not retried when a join brings its groups nearer (later, shallower
@@ -386,7 +387,6 @@ pub(crate) fn groups(
     // Stable: pairs of equal saddle keep their index order.
     pairs.sort_by(|p, q| saddle[q.0 * n + q.1].total_cmp(&saddle[p.0 * n + p.1]));
     let mut group: Vec<usize> = (0..n).collect();
-    let mut gaps = vec![f32::NAN; n * n];
     for (a, b) in pairs {
         let (ga, gb) = (group[a], group[b]);
         if ga == gb {
@@ -403,16 +403,10 @@ pub(crate) fn groups(
         {
             continue;
         }
-        let mut gap = f32::INFINITY;
-        for &i in &xs {
-            for &j in &ys {
-                let at = &mut gaps[i.min(j) * n + i.max(j)];
-                if at.is_nan() {
-                    *at = gap_m(i, j);
-                }
-                gap = gap.min(*at);
-            }
-        }
+        let gap = xs
+            .iter()
+            .flat_map(|&i| ys.iter().map(move |&j| (i, j)))
+            .fold(f32::INFINITY, |g, (i, j)| g.min(gap_m(i, j)));
         let ratio = rule.required_ratio(f64::from(gap), f64::from(widest_x.max(widest_y)));
         if ratio.is_some_and(|ratio| f64::from(level) > ratio * f64::from(depth)) {
             let (keep, gone) = (ga.min(gb), ga.max(gb));
