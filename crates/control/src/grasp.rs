@@ -47,7 +47,17 @@ pub struct GraspConfig {
     pub rim_margin_m: f64,
     /// Height of the flange above the table at the start, metres. Paper: 0.60 m.
     pub start_height_m: f64,
-    /// How far below p_mean the fingertip centres go before closing, metres.
+    /// How far below p_mean the fingertip centres aim before closing, metres; negative: above.
+    /// The default aims 3 mm above p_mean. On a pile of screws p_mean lies 10–17 mm below the
+    /// highest point, since the window's mean takes in the gaps between objects, which the
+    /// 31 mm fingertips cannot enter: aimed lower, the gels press the pile's crests, the closing
+    /// meets them before anything lies between the apexes, and the lift takes nothing.
+    /// Single objects held out of 30 attempts of `pinch sim grasp --seed S --no-inhand` on the
+    /// default pile (2026-12-24), seeds 1 and 2, where it was chosen: 10 and 5 aimed 4 mm below
+    /// p_mean (the default before), 20 and 10 at 3 mm above, 17 and 10 at 6 mm above, 14 and 10
+    /// at 9 mm above. On seeds 3–6, not used to choose it, 4 mm below and 3 mm above both held
+    /// one object in 41 of 120; two or more in 17 and 13; attempts are about a third shorter.
+    /// It is kept for that: never worse, fewer clumps, less time.
     pub grasp_depth_m: f64,
     /// How high the flange lifts after the hold, metres.
     pub lift_m: f64,
@@ -66,7 +76,7 @@ impl Default for GraspConfig {
             min_bowl_points: 200,
             rim_margin_m: 0.004,
             start_height_m: 0.60,
-            grasp_depth_m: 0.004,
+            grasp_depth_m: -0.003,
             lift_m: 0.15,
             hold_s: 2.0,
             tool_point_g: [0.0, 0.0, 0.116],

@@ -237,7 +237,8 @@ fn log_closing_clusters(world: &SimWorld, side: usize, perception: &Perception) 
         })
         .collect();
     let separation_mm = (right.translation.vector - left.translation.vector).norm() * 1e3;
-    tracing::debug!(side, separation_mm, ?clusters, "closing frame");
+    let centre_height_mm = tip.translation.vector.z * 1e3;
+    tracing::debug!(side, separation_mm, centre_height_mm, ?clusters, "closing frame");
 }
 
 /// Lets the lifted grasp settle, then reads both fingertips: the sensed outcome (a cluster on
