@@ -31,6 +31,10 @@
 //! and 2028, which no choice saw: 497 and 497 of 500 (99.4 %; DBSCAN alone 326 and 337), 99.7 %
 //! and 99.9 % of the centroids within 0.5 mm, long axis within 1.4°. The assertions below are
 //! floors under these figures; with `PINCH_PRESSES=500` the joined floor is the 99 %.
+//! The report lists every joined centroid off by more than 0.5 mm with its scene. Seed 2025's
+//! 4.09 mm (case 271, objects [8, 5, 11, 10]) is a wrong join that the count hides: DBSCAN's five
+//! clusters became four, but one of the #10-24 screw's two pieces went to a neighbour's cluster
+//! and the other, 67 points at one end of the screw, is the cluster left to it.
 //!
 //! On the earlier single stream of scenes (68.0 %, 94.6 % one-piece), the pieces were measured
 //! apart: the bottleneck deformation between two pieces of one object, 1.9–3.0 mm, and between
@@ -212,6 +216,8 @@ struct Judged {
     centroid_errors_mm: Vec<(f64, bool)>,
     /// (label, degrees) for a single elongated object counted right.
     axis_errors_deg: Vec<(u8, f64)>,
+    /// The objects whose centroid lies more than 0.5 mm off, described for the report.
+    far_centroids: Vec<String>,
 }
 
 impl Judged {
@@ -307,7 +313,19 @@ impl Truth<'_> {
         for (k, matched) in match_clusters(p, &self.scene.render.mask, count).iter().enumerate() {
             let (Some(c), Some(centre)) = (matched, self.centre(k)) else { continue };
             let cluster = &p.clusters[*c];
-            judged.centroid_errors_mm.push(((cluster.centroid_m.coords - centre).norm() * 1e3, self.pieces[k] == 1));
+            let error_mm = (cluster.centroid_m.coords - centre).norm() * 1e3;
+            judged.centroid_errors_mm.push((error_mm, self.pieces[k] == 1));
+            if error_mm > 0.5 {
+                let labels: Vec<u8> = self.scene.objects.iter().map(|o| o.label).collect();
+                judged.far_centroids.push(format!(
+                    "case {case}: object {k} (label {}, deformed in {} piece(s)) of {labels:?}, off by {error_mm:.2} mm, its cluster {} points; clusters {:?} of {} DBSCAN",
+                    labels[k],
+                    self.pieces[k],
+                    cluster.point_count(),
+                    p.clusters.iter().map(|c| c.point_count()).collect::<Vec<_>>(),
+                    p.dbscan_cluster_count
+                ));
+            }
             if self.single_elongated {
                 let object = &self.scene.objects[k];
                 judged.axis_errors_deg.push((object.label, axis_error_deg(cluster, object)));
@@ -388,6 +406,9 @@ fn rendered_presses_are_counted_located_and_oriented() {
     );
     for f in outcomes.iter().filter_map(|o| o.joined.failure.as_ref()) {
         eprintln!("  wrong count, joined: {f}");
+    }
+    for f in outcomes.iter().flat_map(|o| &o.joined.far_centroids) {
+        eprintln!("  centroid off, joined: {f}");
     }
     for f in outcomes.iter().filter_map(|o| o.paper.failure.as_ref()) {
         eprintln!("  wrong count: {f}");
