@@ -1,5 +1,6 @@
 //! Perception timings on one core: the full frame (640×640 radial depth → clusters, PCA, p_obj),
-//! the same with the pieces of a contact joined (`join_pieces`), the label image, and DBSCAN alone on the 5000-point sampled cloud.
+//! the same with the pieces of a contact joined (`join_pieces`), the label image, and DBSCAN
+//! alone on the 5000-point sampled cloud.
 //!
 //! `cargo bench -p pinch-tactile --bench perception`. Set `PINCH_EXPORT_CLOUDS=DIR` to also write
 //! the frames' clouds and the sampled clouds as `.npy` for `benches/perception_sklearn.py`, which
@@ -80,25 +81,20 @@ fn bench(c: &mut Criterion) {
         export(std::path::Path::new(&dir), &calib, &frames, &perceptions);
     }
     let mut group = c.benchmark_group("perception");
-    group.bench_function("full_frame_640x640", |b| {
-        let mut k = 0;
-        b.iter(|| {
-            k = (k + 1) % frames.len();
-            black_box(perceiver.perceive_depth(&frames[k]).unwrap())
-        })
-    });
     let joining = Perceiver::new(
         &calib,
         PerceptionConfig { join_pieces: Some(pinch_tactile::PieceJoin::default()), ..PerceptionConfig::default() },
     )
     .unwrap();
-    group.bench_function("full_frame_640x640_join_pieces", |b| {
-        let mut k = 0;
-        b.iter(|| {
-            k = (k + 1) % frames.len();
-            black_box(joining.perceive_depth(&frames[k]).unwrap())
-        })
-    });
+    for (name, full_frame) in [("full_frame_640x640", &perceiver), ("full_frame_640x640_join_pieces", &joining)] {
+        group.bench_function(name, |b| {
+            let mut k = 0;
+            b.iter(|| {
+                k = (k + 1) % frames.len();
+                black_box(full_frame.perceive_depth(&frames[k]).unwrap())
+            })
+        });
+    }
     group.bench_function("label_image_640x640", |b| {
         let mut k = 0;
         b.iter(|| {

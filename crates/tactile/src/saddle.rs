@@ -113,6 +113,12 @@ impl PieceJoin {
         Some((self.ratio_at_touch - self.ratio_drop_per_radius * radii).max(self.min_ratio))
     }
 
+    /// Whether two contacts of these equivalent radii are both wider than `max_piece_radius_m`,
+    /// and so two objects that never join, metres.
+    pub fn both_whole_contacts(&self, radius_a_m: f32, radius_b_m: f32) -> bool {
+        f64::from(radius_a_m.min(radius_b_m)) > self.max_piece_radius_m
+    }
+
     /// The first field out of its range, and what the range is.
     pub fn invalid_field(&self) -> Option<(&'static str, &'static str)> {
         if !(self.ratio_at_touch > 0.0 && self.ratio_at_touch <= 1.0) {
@@ -209,12 +215,11 @@ pub(crate) fn join_floor(
     mut gap_m: impl FnMut(usize, usize) -> f32,
 ) -> Option<f32> {
     let n = depths_m.len();
-    let wide = |k: usize| f64::from(radii_m[k]) > rule.max_piece_radius_m;
     let mut shallowest: Option<f32> = None;
     for a in 0..n {
         for b in a + 1..n {
             let deeper = depths_m[a].max(depths_m[b]);
-            if (wide(a) && wide(b)) || shallowest.is_some_and(|s| deeper >= s) {
+            if rule.both_whole_contacts(radii_m[a], radii_m[b]) || shallowest.is_some_and(|s| deeper >= s) {
                 continue;
             }
             if f64::from(gap_m(a, b)) < rule.max_gap_m {
@@ -398,9 +403,7 @@ pub(crate) fn groups(
         let level = saddle[a * n + b];
         let widest = |group: &[usize]| group.iter().map(|&k| radii_m[k]).fold(0.0, f32::max);
         let (widest_x, widest_y) = (widest(&xs), widest(&ys));
-        if f64::from(level) <= rule.min_ratio * f64::from(depth)
-            || f64::from(widest_x.min(widest_y)) > rule.max_piece_radius_m
-        {
+        if f64::from(level) <= rule.min_ratio * f64::from(depth) || rule.both_whole_contacts(widest_x, widest_y) {
             continue;
         }
         let gap = xs

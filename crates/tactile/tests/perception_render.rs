@@ -297,9 +297,9 @@ impl Truth<'_> {
 
     fn judge(&self, p: &Perception, case: usize) -> Judged {
         let count = self.scene.objects.len();
+        let labels: Vec<u8> = self.scene.objects.iter().map(|o| o.label).collect();
         let mut judged = Judged::default();
         if p.clusters.len() != count {
-            let labels: Vec<u8> = self.scene.objects.iter().map(|o| o.label).collect();
             let sizes: Vec<usize> = p.clusters.iter().map(|c| c.point_count()).collect();
             let in_pieces = self.pieces.iter().any(|&n| n > 1);
             judged.failure = Some(format!(
@@ -316,7 +316,6 @@ impl Truth<'_> {
             let error_mm = (cluster.centroid_m.coords - centre).norm() * 1e3;
             judged.centroid_errors_mm.push((error_mm, self.pieces[k] == 1));
             if error_mm > 0.5 {
-                let labels: Vec<u8> = self.scene.objects.iter().map(|o| o.label).collect();
                 judged.far_centroids.push(format!(
                     "case {case}: object {k} (label {}, deformed in {} piece(s)) of {labels:?}, off by {error_mm:.2} mm, its cluster {} points; clusters {:?} of {} DBSCAN",
                     labels[k],
