@@ -12,7 +12,8 @@
 //! `PINCH_PRESSES=N` changes the number of scenes (default 100, to keep `cargo test` short; the
 //! issue's check is `PINCH_PRESSES=500 cargo test --release -p pinch-tactile --test
 //! perception_render -- --nocapture`, which prints the figures; about 3 min on the 2-core
-//! machine). `PINCH_PRESS_SEED=S` draws another set of scenes (default 2024).
+//! machine). `PINCH_PRESS_SEED=S` draws another set of scenes (default 2024), and
+//! `PINCH_PRESS_CASES=271,304` perceives only those scenes of it and reports without asserting.
 //!
 //! Each scene draws from its own seeded stream (seed S, stream = case number), so the scenes
 //! are rendered and perceived in parallel and a case is the same scene at any `PINCH_PRESSES`.
@@ -344,6 +345,16 @@ fn axis_error_deg(cluster: &pinch_tactile::Cluster, object: &PlacedObject) -> f6
     axis_angle_rad(&in_plane(cluster.axes[0]), &axis).to_degrees()
 }
 
+/// `PINCH_PRESS_CASES=271,304`: only these scenes, to read one case's report (no assertions).
+fn chosen_cases() -> Option<Vec<usize>> {
+    let list = std::env::var("PINCH_PRESS_CASES").ok()?;
+    let parsed: Result<Vec<usize>, _> = list.split(',').map(|s| s.trim().parse()).collect();
+    Some(
+        parsed
+            .unwrap_or_else(|e| panic!("PINCH_PRESS_CASES={list:?}: expected case numbers separated by commas ({e})")),
+    )
+}
+
 #[test]
 fn rendered_presses_are_counted_located_and_oriented() {
     let calib = Calibration::densetact_default();
@@ -353,8 +364,11 @@ fn rendered_presses_are_counted_located_and_oriented() {
     let joining = Perceiver::new(&calib, joining_config).unwrap();
     let cases: usize = std::env::var("PINCH_PRESSES").ok().and_then(|s| s.parse().ok()).unwrap_or(100);
     let seed: u64 = std::env::var("PINCH_PRESS_SEED").ok().and_then(|s| s.parse().ok()).unwrap_or(2024);
+    let chosen = chosen_cases();
+    let case_numbers: Vec<usize> = chosen.clone().unwrap_or_else(|| (0..cases).collect());
+    let cases = case_numbers.len();
     let outcomes: Vec<CaseOutcome> =
-        (0..cases).into_par_iter().map(|case| run_case(&calib, &map, [&perceiver, &joining], seed, case)).collect();
+        case_numbers.into_par_iter().map(|case| run_case(&calib, &map, [&perceiver, &joining], seed, case)).collect();
     let tally = |f: fn(&CaseOutcome) -> bool| outcomes.iter().filter(|o| f(o)).count();
     let right_count = tally(|o| o.paper.right_count());
     let one_piece_scenes = tally(|o| o.one_piece);
@@ -413,6 +427,10 @@ fn rendered_presses_are_counted_located_and_oriented() {
         eprintln!("  wrong count: {f}");
     }
     eprintln!("  axis errors (label, degrees): {axis_errors_deg:?}");
+    if chosen.is_some() {
+        eprintln!("  PINCH_PRESS_CASES chose the scenes: the report only, no assertions");
+        return;
+    }
     // Measured floors (see the module docs): the paper's DBSCAN counts the pieces of a contact,
     // and a pan-head screw or a paper clip lying flat often touches in two pieces.
     assert!(
