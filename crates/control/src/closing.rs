@@ -12,7 +12,8 @@ use serde::{Deserialize, Serialize};
 
 /// Closing under tactile feedback: the fingers close in small steps from `start_separation_m`
 /// and stop once perception finds a cluster inside the pinch cone on the right fingertip (or
-/// on both: `pinch_on_both_fingertips`), then squeeze `squeeze_m`
+/// on both: `pinch_on_both_fingertips`, and `touched_at_start_needs_both` when the right one
+/// was touched before the fingers moved), then squeeze `squeeze_m`
 /// further (never past `closed_posture`). Stopping at the first sensed contact keeps the gels'
 /// overlap — the lens in which anything is pinched — as small as the held object allows,
 /// instead of squeezing a clump to a fixed separation (the XL430s' current limit does the same
@@ -65,6 +66,19 @@ pub struct TactileClosing {
     /// objects in 78 against 51, and sorted 29 right (12.9 %) against 36 (16.0 %). (30-attempt
     /// screens on seeds 0 and 1 had shown 15 right against 13.)
     pub pinch_on_both_fingertips: bool,
+    /// A pinch the right fingertip senses already at `start_separation_m`, before the fingers
+    /// have closed at all, was not made by the closing: the descent pressed a pile object
+    /// against the gel. With this on (the default), such a closing goes on until both
+    /// fingertips sense a pinch; a regrip, which starts where a sensed pinch left the fingers,
+    /// never does, nor does a cell with one sensor ([`Self::for_sensors`]). Without it, 61 of
+    /// 180 demo attempts (seeds 1, 3 and 4, 30 attempts each, with and without the joined
+    /// perception) stopped at the start, and 34 of those 61 failed the grasp, against 11 of the
+    /// 114 that stopped further in. Measured against it off: `pinch sim grasp --attempts 100
+    /// --seed 1` sensed 59 grasps against 41 (one object 44 against 30, two or more 15 against
+    /// 12, no disagreement against 1); `pinch demo --attempts 30` on seeds 3, 1 and 4 sorted 38
+    /// of 90 right against 30 (failed grasps 18 against 28, two or more objects held 17
+    /// against 9).
+    pub touched_at_start_needs_both: bool,
     /// When nothing is sensed after the lift although the closing had stopped at a sensed
     /// pinch, close by touch again from there: an object lifted lightly held relaxes below
     /// perception's 3 mm and would count as a failed grasp, then fall back into the bowl when
@@ -128,9 +142,13 @@ impl TactileClosing {
     }
 
     /// The closing as a cell that reads `both_sensors` (or the right one only) runs it: a pinch
-    /// on both fingertips needs both sensors.
+    /// on both fingertips, at any separation or after a touch at the start, needs both sensors.
     pub fn for_sensors(self, both_sensors: bool) -> Self {
-        Self { pinch_on_both_fingertips: self.pinch_on_both_fingertips && both_sensors, ..self }
+        Self {
+            pinch_on_both_fingertips: self.pinch_on_both_fingertips && both_sensors,
+            touched_at_start_needs_both: self.touched_at_start_needs_both && both_sensors,
+            ..self
+        }
     }
 
     /// Whether one fingertip's clusters, given by their contact estimates, sense a pinch: any
@@ -149,6 +167,7 @@ impl Default for TactileClosing {
             squeeze_m: 0.0,
             pinch_cone_rad: Some(45f64.to_radians()),
             pinch_on_both_fingertips: false,
+            touched_at_start_needs_both: true,
             regrip_after_lift: true,
         }
     }
@@ -187,8 +206,11 @@ impl TactileClosing {
         // The separations are sums of steps, so one step above the minimum may fall a rounding
         // error short of it: compare with a nanometre's slack and clamp.
         let next = stopped.closed_to_m - self.step_m;
-        (self.regrip_after_lift && stopped.contact && next > self.min_separation_m - 1e-9)
-            .then_some(TactileClosing { start_separation_m: next.max(self.min_separation_m), ..*self })
+        (self.regrip_after_lift && stopped.contact && next > self.min_separation_m - 1e-9).then_some(TactileClosing {
+            start_separation_m: next.max(self.min_separation_m),
+            touched_at_start_needs_both: false,
+            ..*self
+        })
     }
 
     /// Runs the closing on `cell` (whatever owns the gripper and the fingertip sensors):
@@ -204,10 +226,14 @@ impl TactileClosing {
         mut senses_pinch: impl FnMut(&mut C, Side) -> Result<bool, E>,
     ) -> Result<ClosingOutcome, E> {
         let mut separation = self.start_separation_m;
+        let mut on_both = self.pinch_on_both_fingertips;
         let contact = loop {
             close_to(cell, separation)?;
-            let sensed =
-                senses_pinch(cell, Side::Right)? && (!self.pinch_on_both_fingertips || senses_pinch(cell, Side::Left)?);
+            let right = senses_pinch(cell, Side::Right)?;
+            if right && separation == self.start_separation_m && self.touched_at_start_needs_both {
+                on_both = true;
+            }
+            let sensed = right && (!on_both || senses_pinch(cell, Side::Left)?);
             if sensed || separation <= self.min_separation_m {
                 break sensed;
             }
@@ -269,6 +295,21 @@ mod tests {
         let (outcome, _, read) = run_sides(&right_only, 0.0385, 0.0365);
         assert!((outcome.sensed_at_m - 0.038).abs() < 1e-9, "{outcome:?}");
         assert!(read.iter().all(|&side| side == Right));
+    }
+
+    #[test]
+    fn a_touch_at_the_start_waits_for_both_fingertips_and_a_touch_later_does_not() {
+        let closing = TactileClosing { touched_at_start_needs_both: true, ..TactileClosing::default() };
+        let (pressed_before, _, read) = run_sides(&closing, 0.045, 0.0345);
+        assert!(pressed_before.contact && (pressed_before.sensed_at_m - 0.034).abs() < 1e-9, "{pressed_before:?}");
+        assert_eq!(read[..3], [Side::Right, Side::Left, Side::Right], "the left is read from the first step on");
+        let (pinched, _, read) = run_sides(&closing, 0.0385, 0.0);
+        assert!((pinched.sensed_at_m - 0.038).abs() < 1e-9, "a touch the closing made: {pinched:?}");
+        assert!(read.iter().all(|&side| side == Side::Right));
+        let one_sensor = closing.for_sensors(false);
+        assert!(!one_sensor.touched_at_start_needs_both);
+        let regrip = closing.regrip(&pinched).expect("a regrip below the first stop");
+        assert!(!regrip.touched_at_start_needs_both, "a regrip starts on the object it held");
     }
 
     #[test]

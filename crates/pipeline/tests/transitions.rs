@@ -481,6 +481,24 @@ fn the_default_closing_stops_where_it_senses_the_pinch() {
     assert!(grasp.exit_reason.contains("(pinch contact at 39.0 mm)"), "{}", grasp.exit_reason);
 }
 
+/// One attempt, sorted as label 5, whose right and left fingertips read `right` and `left` in
+/// turn, with `closing` on a cell reading both sensors or the right one only; the commands sent.
+fn run_two_sensors(right: Vec<Touch>, left: Vec<Touch>, both_sensors: bool, closing: TactileClosing) -> Log {
+    let log = Log::default();
+    let script = Script { camera: vec![true], right, labels: vec![5], ..Script::default() };
+    let mut p = pipeline(script, &log);
+    p.cell.left_sensor = Box::new(ScriptedSensor {
+        calibration: Calibration::densetact_default(),
+        script: left.into(),
+        last: Touch::Nothing,
+    });
+    p.config.use_both_sensors = both_sensors;
+    p.config.tactile_closing = Some(closing);
+    let (record, _) = p.run_attempt(0, Start::Initial);
+    assert_eq!(record.outcome, Outcome::Sorted { label: 5 });
+    log
+}
+
 #[test]
 fn a_closing_on_both_fingertips_waits_for_the_left_one_too() {
     let pinched = Touch::Dent { offset_rad: 20f64.to_radians() };
@@ -488,31 +506,27 @@ fn a_closing_on_both_fingertips_waits_for_the_left_one_too() {
     // The right fingertip senses from 39 mm on; the left one is read only then, and senses
     // from its second reading (38 mm) on.
     let run = |both_sensors: bool, on_both: bool| {
-        let log = Log::default();
-        let script = Script {
-            camera: vec![true],
-            right: vec![nothing, pinched, pinched, CENTRED],
-            labels: vec![5],
-            ..Script::default()
-        };
-        let mut p = pipeline(script, &log);
-        p.cell.left_sensor = Box::new(ScriptedSensor {
-            calibration: Calibration::densetact_default(),
-            script: vec![nothing, pinched].into(),
-            last: nothing,
-        });
-        p.config.use_both_sensors = both_sensors;
-        p.config.tactile_closing =
-            Some(TactileClosing { pinch_on_both_fingertips: on_both, ..TactileClosing::default() });
-        let (record, _) = p.run_attempt(0, Start::Initial);
-        assert_eq!(record.outcome, Outcome::Sorted { label: 5 });
-        log
+        let closing = TactileClosing { pinch_on_both_fingertips: on_both, ..TactileClosing::default() };
+        run_two_sensors(vec![nothing, pinched, pinched, CENTRED], vec![nothing, pinched], both_sensors, closing)
     };
     let both = [0.040, 0.039, 0.038, 0.038];
     assert_closing_targets(&run(true, true), &both, "the left gel senses the pinch at 38 mm");
     let right = [0.040, 0.039, 0.039];
     assert_closing_targets(&run(false, true), &right, "one sensor: the right gel's pinch at 39 mm is enough");
     assert_closing_targets(&run(true, false), &right, "both sensors, closing on the right one alone");
+}
+
+#[test]
+fn a_pinch_sensed_before_the_fingers_closed_waits_for_the_left_fingertip() {
+    let pinched = Touch::Dent { offset_rad: 20f64.to_radians() };
+    let nothing = Touch::Nothing;
+    // The descent left an object pressed into the right gel: it senses a pinch at the start.
+    let run = |both_sensors: bool| {
+        let (right, left) = (vec![pinched, pinched, pinched, CENTRED], vec![nothing, nothing, pinched]);
+        run_two_sensors(right, left, both_sensors, TactileClosing::default())
+    };
+    assert_closing_targets(&run(true), &[0.040, 0.039, 0.038, 0.038], "the left gel senses the pinch at 38 mm");
+    assert_closing_targets(&run(false), &[0.040, 0.040], "one sensor: the touch at the start is the pinch");
 }
 
 #[test]

@@ -122,6 +122,11 @@ struct GraspArgs {
     /// is sensed on either fingertip and in-hand control runs on the right one either way.
     #[arg(long)]
     both_fingertips: bool,
+    /// Stop at a pinch the right fingertip senses at the closing's start as at any other
+    /// (default: such a touch, which the descent made, waits for both fingertips;
+    /// `TactileClosing::touched_at_start_needs_both`).
+    #[arg(long)]
+    right_only_at_start: bool,
     /// How far below the pile's highest point the tool point aims, millimetres.
     #[arg(long)]
     grasp_depth_mm: Option<f64>,
@@ -415,6 +420,7 @@ fn grasp(args: GraspArgs) -> anyhow::Result<()> {
         let closing = TactileClosing {
             min_separation_m: attempt.close_separation_m,
             pinch_on_both_fingertips: args.both_fingertips,
+            touched_at_start_needs_both: !args.right_only_at_start,
             ..TactileClosing::default()
         };
         closing.validate().map_err(|e| anyhow::anyhow!("--close-separation-mm: {e}"))?;
@@ -465,7 +471,13 @@ fn grasp(args: GraspArgs) -> anyhow::Result<()> {
     let closing = match &attempt.closing {
         Some(c) => format!(
             "by touch of {} from {:.1} to at most {:.1} mm in {:.1} mm steps{}",
-            if c.pinch_on_both_fingertips { "both fingertips" } else { "the right fingertip" },
+            if c.pinch_on_both_fingertips {
+                "both fingertips"
+            } else if c.touched_at_start_needs_both {
+                "the right fingertip (both for a touch at the start)"
+            } else {
+                "the right fingertip"
+            },
             c.start_separation_m * 1e3,
             c.min_separation_m * 1e3,
             c.step_m * 1e3,
