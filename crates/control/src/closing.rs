@@ -77,7 +77,9 @@ pub struct TactileClosing {
     /// --seed 1` sensed 59 grasps against 41 (one object 44 against 30, two or more 15 against
     /// 12, no disagreement against 1); `pinch demo --attempts 30` on seeds 3, 1 and 4 sorted 38
     /// of 90 right against 30 (failed grasps 18 against 28, two or more objects held 17
-    /// against 9).
+    /// against 9). (Closing at least one step past such a touch even where both fingertips
+    /// sensed a pinch at the start did not pay: 55 grasps, 34 of one object, 21 of two or more;
+    /// the demo screens sorted 38 of 90 again.)
     pub touched_at_start_needs_both: bool,
     /// When nothing is sensed after the lift although the closing had stopped at a sensed
     /// pinch, close by touch again from there: an object lifted lightly held relaxes below
