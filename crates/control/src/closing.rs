@@ -75,7 +75,8 @@ pub struct TactileClosing {
     /// perception) stopped at the start, and 34 of those 61 failed the grasp, against 11 of the
     /// 114 that stopped further in. Measured against it off: `pinch sim grasp --attempts 100
     /// --seed 1` sensed 59 grasps against 41 (one object 44 against 30, two or more 15 against
-    /// 12, no disagreement against 1); `pinch demo --attempts 30` on seeds 3, 1 and 4 sorted 38
+    /// 12, no disagreement against 1), and on seed 2 (`--no-inhand`) 57 against 43 (one object
+    /// 46 against 37); `pinch demo --attempts 30` on seeds 3, 1 and 4 sorted 38
     /// of 90 right against 30 (failed grasps 18 against 28, two or more objects held 17
     /// against 9). (Closing at least one step past such a touch even where both fingertips
     /// sensed a pinch at the start did not pay: 55 grasps, 34 of one object, 21 of two or more;

@@ -33,9 +33,10 @@
 //! and 99.9 % of the centroids within 0.5 mm, long axis within 1.4°. The assertions below are
 //! floors under these figures; with `PINCH_PRESSES=500` the joined floor is the 99 %.
 //! The report lists every joined centroid off by more than 0.5 mm with its scene. Seed 2025's
-//! 4.09 mm (case 271, objects [8, 5, 11, 10]) is a wrong join that the count hides: DBSCAN's five
-//! clusters became four, but one of the #10-24 screw's two pieces went to a neighbour's cluster
-//! and the other, 67 points at one end of the screw, is the cluster left to it.
+//! 4.09 mm (case 271, objects [8, 5, 11, 10]) is no join at all: the #10-24 screw touches in two
+//! pieces 8 mm apart (its head's rim, 35 sampled points, and its tip, 67) with no col between
+//! them above the join's floor, so DBSCAN's five clusters stay five; the four-cluster cap drops the
+//! smallest, the head's piece, and the count comes out right with the screw's centroid at its tip.
 //!
 //! On the earlier single stream of scenes (68.0 %, 94.6 % one-piece), the pieces were measured
 //! apart: the bottleneck deformation between two pieces of one object, 1.9–3.0 mm, and between

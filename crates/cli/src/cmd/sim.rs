@@ -114,7 +114,8 @@ struct GraspArgs {
     #[arg(long)]
     close_separation_mm: Option<f64>,
     /// Close straight to --close-separation-mm instead of closing by touch (the pipeline's
-    /// tactile closing, the default: stop where the right fingertip first senses a pinch).
+    /// tactile closing, the default: stop where the right fingertip first senses a pinch, and
+    /// the left one too when the right one was touched at the start).
     #[arg(long)]
     position_closing: bool,
     /// Close until both fingertips sense the pinch (`TactileClosing::pinch_on_both_fingertips`;
