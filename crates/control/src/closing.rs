@@ -80,7 +80,8 @@ pub struct TactileClosing {
     /// of 90 right against 30 (failed grasps 18 against 28, two or more objects held 17
     /// against 9). (Closing at least one step past such a touch even where both fingertips
     /// sensed a pinch at the start did not pay: 55 grasps, 34 of one object, 21 of two or more;
-    /// the demo screens sorted 38 of 90 again.)
+    /// the demo screens sorted 38 of 90 again. Nor did a regrip that waits for both
+    /// fingertips: 53 grasps, 39 of one object, on seed 1; 53 and 38 on seed 2.)
     pub touched_at_start_needs_both: bool,
     /// When nothing is sensed after the lift although the closing had stopped at a sensed
     /// pinch, close by touch again from there: an object lifted lightly held relaxes below
@@ -220,8 +221,10 @@ impl TactileClosing {
     /// `close_to(cell, separation)` moves the fingers (and lets them settle, or move for one
     /// sensor frame), `senses_pinch(cell, side)` reads one fingertip (typically: perception
     /// finds a cluster whose contact estimate [`Self::counts_as_pinch`]). The right fingertip is
-    /// read at every step, the left one (with `pinch_on_both_fingertips`) only after the right
-    /// one sensed a pinch.
+    /// read at every step, the left one (with `pinch_on_both_fingertips`, or after a touch at
+    /// the start with `touched_at_start_needs_both`) only after the right one sensed a pinch.
+    /// A closing that starts at `min_separation_m` and is touched only on the right there ends
+    /// without contact (so no regrip follows).
     pub fn close<C, E>(
         &self,
         cell: &mut C,

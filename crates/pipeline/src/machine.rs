@@ -429,7 +429,8 @@ impl Pipeline {
     /// See [`TactileClosing`]. Each step waits for the fingers ([`FingerWait`]) before the right
     /// fingertip is read; the left one, read after the right one has sensed a pinch, is a frame
     /// later. Contact is a cluster inside the pinch cone on the right fingertip, and on the left
-    /// one too with [`TactileClosing::pinch_on_both_fingertips`] and `use_both_sensors`. Returns
+    /// one too with [`TactileClosing::pinch_on_both_fingertips`] (or after a touch at the start,
+    /// [`TactileClosing::touched_at_start_needs_both`]) and `use_both_sensors`. Returns
     /// where the closing stopped.
     fn close_until_sensed(&mut self, closing: &TactileClosing) -> Result<ClosingOutcome, PipelineError> {
         let closing = closing.for_sensors(self.config.use_both_sensors);

@@ -49,7 +49,8 @@ pub struct Args {
     #[arg(long)]
     one_sensor: bool,
     /// Close the fingers straight to a 26 mm separation instead of stopping at the first
-    /// pinch the right fingertip (or both, as `[closing]` says) senses.
+    /// pinch the right fingertip (or both, as `[closing]` says, and both after a touch at the
+    /// closing's start) senses.
     #[arg(long)]
     position_closing: bool,
     /// Continue the records in --out (same seed, pile, model and sensor setting).
@@ -215,7 +216,8 @@ fn closing_name(closing: Option<&TactileClosing>) -> String {
     let cone = closing.pinch_cone_rad.map_or(String::new(), |c| format!("-cone{:.0}", c.to_degrees()));
     let regrip = if closing.regrip_after_lift { "-regrip" } else { "" };
     let both = if closing.pinch_on_both_fingertips { "-both" } else { "" };
-    format!("tactile{cone}{both}-squeeze{:.1}mm{regrip}", closing.squeeze_m * 1e3)
+    let start = if closing.touched_at_start_needs_both { "-startboth" } else { "" };
+    format!("tactile{cone}{both}{start}-squeeze{:.1}mm{regrip}", closing.squeeze_m * 1e3)
 }
 
 fn pipeline_config(world: &SimWorld, args: &Args, config: &DemoConfig) -> anyhow::Result<PipelineConfig> {

@@ -196,7 +196,8 @@ pub(super) fn set_fingers(world: &mut SimWorld, separation_m: f64, config: &Atte
 }
 
 /// Closes the fingers until the simulated right fingertip (and the left one, with
-/// [`TactileClosing::pinch_on_both_fingertips`]) senses a pinch.
+/// [`TactileClosing::pinch_on_both_fingertips`] or after a touch at the start,
+/// [`TactileClosing::touched_at_start_needs_both`]) senses a pinch.
 pub(super) fn close_by_touch(
     world: &mut SimWorld,
     tools: &AttemptTools,
