@@ -233,12 +233,12 @@ impl TactileClosing {
     ) -> Result<ClosingOutcome, E> {
         let mut separation = self.start_separation_m;
         let mut on_both = self.pinch_on_both_fingertips;
+        let mut at_start = true;
         let contact = loop {
             close_to(cell, separation)?;
             let right = senses_pinch(cell, Side::Right)?;
-            if right && separation == self.start_separation_m && self.touched_at_start_needs_both {
-                on_both = true;
-            }
+            on_both |= right && at_start && self.touched_at_start_needs_both;
+            at_start = false;
             let sensed = right && (!on_both || senses_pinch(cell, Side::Left)?);
             if sensed || separation <= self.min_separation_m {
                 break sensed;

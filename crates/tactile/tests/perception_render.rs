@@ -366,7 +366,8 @@ fn rendered_presses_are_counted_located_and_oriented() {
     let cases: usize = std::env::var("PINCH_PRESSES").ok().and_then(|s| s.parse().ok()).unwrap_or(100);
     let seed: u64 = std::env::var("PINCH_PRESS_SEED").ok().and_then(|s| s.parse().ok()).unwrap_or(2024);
     let chosen = chosen_cases();
-    let case_numbers: Vec<usize> = chosen.clone().unwrap_or_else(|| (0..cases).collect());
+    let report_only = chosen.is_some();
+    let case_numbers: Vec<usize> = chosen.unwrap_or_else(|| (0..cases).collect());
     let cases = case_numbers.len();
     let outcomes: Vec<CaseOutcome> =
         case_numbers.into_par_iter().map(|case| run_case(&calib, &map, [&perceiver, &joining], seed, case)).collect();
@@ -428,7 +429,7 @@ fn rendered_presses_are_counted_located_and_oriented() {
         eprintln!("  wrong count: {f}");
     }
     eprintln!("  axis errors (label, degrees): {axis_errors_deg:?}");
-    if chosen.is_some() {
+    if report_only {
         eprintln!("  PINCH_PRESS_CASES chose the scenes: the report only, no assertions");
         return;
     }
