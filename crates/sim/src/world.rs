@@ -888,6 +888,9 @@ impl SimWorld {
                 rapier_steps = self.steps_taken - start.steps,
                 dynamic,
                 wall_s = start.wall.elapsed().as_secs_f64(),
+                pile_top_mm = self.pile_top_z * 1e3,
+                gripper_lowest_mm = self.gripper.lowest_z() * 1e3,
+                touching = self.contacts.iter().map(|c| c.touching.len()).sum::<usize>(),
                 "world phase"
             );
         }
