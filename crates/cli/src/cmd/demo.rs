@@ -14,7 +14,7 @@ use nalgebra::{Isometry3, Translation3};
 use pinch_classify::{Classifier, ModelFiles};
 use pinch_control::{BowlRegion, GraspConfig, InHandConfig, InHandController};
 use pinch_pipeline::{
-    Algorithms, AttemptRecord, BinLayout, Cell, FingerWait, FrameSink, Outcome, Pipeline, PipelineConfig, RecordWriter,
+    Algorithms, AttemptRecord, BinLayout, FingerWait, FrameSink, Outcome, Pipeline, PipelineConfig, RecordWriter,
     RunHeader, RunReport, Start, TactileClosing, report,
 };
 use pinch_sim::world::{PileSpec, SimCell, SimWorld, WorldConfig};
@@ -371,15 +371,7 @@ impl DemoCell {
         let config = pipeline_config(&world, args, demo)?;
         let controller = InHandController::new(demo.inhand.clone(), world.gripper().model().clone())?;
         let sim = SimCell::new(world);
-        let cell = Cell {
-            arm: Box::new(sim.arm()),
-            gripper: Box::new(sim.gripper()),
-            camera: Box::new(sim.depth_camera()),
-            right_sensor: Box::new(sim.tactile(0)),
-            left_sensor: Box::new(sim.tactile(1)),
-            clock: Box::new(sim.clock()),
-            ground_truth: Some(Box::new(sim.ground_truth())),
-        };
+        let cell = sim.pipeline_cell();
         let algorithms = Algorithms {
             perceiver: Perceiver::new(calibration, demo.perception)?,
             controller,

@@ -59,6 +59,20 @@ impl SimCell {
     pub fn ground_truth(&self) -> SimGroundTruth {
         SimGroundTruth { cell: self.clone() }
     }
+
+    /// Every device of the cell, with the simulator's ground truth, as the sorting machine's
+    /// [`pinch_pipeline::Cell`] (side 0 is the right sensor).
+    pub fn pipeline_cell(&self) -> pinch_pipeline::Cell {
+        pinch_pipeline::Cell {
+            arm: Box::new(self.arm()),
+            gripper: Box::new(self.gripper()),
+            camera: Box::new(self.depth_camera()),
+            right_sensor: Box::new(self.tactile(0)),
+            left_sensor: Box::new(self.tactile(1)),
+            clock: Box::new(self.clock()),
+            ground_truth: Some(Box::new(self.ground_truth())),
+        }
+    }
 }
 
 pub struct SimArm {
