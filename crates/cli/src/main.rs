@@ -71,20 +71,14 @@ fn main() -> std::process::ExitCode {
 }
 
 /// Runs `command` on a worker thread of a rayon pool sized as rayon's global pool would be
-/// (`RAYON_NUM_THREADS`, else one thread per CPU). rapier's parallel step, the tactile renderer
-/// and perception call into rayon several times per simulated millisecond. Called from a thread
-/// outside the pool, each call hands its work to the pool and puts the caller to sleep until
-/// it is done (a futex wake-up and two context switches, a sixth of `pinch sim grasp`'s time
-/// on one thread under `perf`); called from a worker, the caller takes part in the work.
+/// (`RAYON_NUM_THREADS`, else one thread per CPU). rapier's parallel step, the tactile renderer,
+/// the depth camera and the classifier's backend call into rayon, the first several times per
+/// simulated millisecond. Called from a thread outside the pool, each call hands its work to the
+/// pool and puts the caller to sleep until it is done (a futex wake-up and two context switches,
+/// a sixth of `pinch sim grasp`'s time on one thread under `perf`); called from a worker, the
+/// caller takes part in the work.
 fn on_a_rayon_worker(command: impl FnOnce() -> anyhow::Result<()> + Send) -> anyhow::Result<()> {
-    // The main thread's 8 MiB, which the commands were written against; rayon's workers
-    // otherwise get Rust's 2 MiB default.
-    const STACK_BYTES: usize = 8 << 20;
-    let pool = rayon::ThreadPoolBuilder::new()
-        .stack_size(STACK_BYTES)
-        .build()
-        .map_err(|e| anyhow::anyhow!("starting the worker threads: {e}"))?;
-    pool.install(command)
+    cmd::worker_pool(None)?.install(command)
 }
 
 fn run(command: Command) -> anyhow::Result<()> {

@@ -126,3 +126,16 @@ pub trait Clock: Send {
     /// Lets `seconds` pass with every device holding its last command.
     fn wait(&mut self, seconds: f64) -> Result<(), DeviceError>;
 }
+
+/// The devices of one sorting cell, as the sorting machine (`pinch-pipeline`) drives them: a
+/// backend (the simulator's `SimCell::pipeline_cell`, or a real cell's drivers) fills it.
+pub struct Cell {
+    pub arm: Box<dyn Arm>,
+    pub gripper: Box<dyn Gripper>,
+    pub camera: Box<dyn DepthCamera>,
+    pub right_sensor: Box<dyn TactileSensor>,
+    pub left_sensor: Box<dyn TactileSensor>,
+    pub clock: Box<dyn Clock>,
+    /// Simulation only: scoring information.
+    pub ground_truth: Option<Box<dyn GroundTruth>>,
+}

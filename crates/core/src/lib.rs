@@ -24,8 +24,8 @@ pub mod params;
 
 pub use cloud::PointCloud;
 pub use device::{
-    Arm, Clock, DepthCamera, DepthFrame, DeviceError, Gripper, GroundTruth, MoveEnd, PinholeIntrinsics, TactileFrame,
-    TactileSensor,
+    Arm, Cell, Clock, DepthCamera, DepthFrame, DeviceError, Gripper, GroundTruth, MoveEnd, PinholeIntrinsics,
+    TactileFrame, TactileSensor,
 };
 pub use image::{ImageError, RadialDepth, RgbImage};
 pub use joint::{GRIPPER_JOINT_COUNT, GripperJoints, JointState};

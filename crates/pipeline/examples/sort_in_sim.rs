@@ -4,10 +4,11 @@
 //! a [`pinch_pipeline::Cell`] (and no ground truth) where this one takes `SimCell::pipeline_cell`.
 //!
 //! `cargo run --release -p pinch-pipeline --example sort_in_sim -- [ATTEMPTS] [SEED] [PILE]`
-//! (defaults: 3 attempts, seed 0, a pile of 20 screws of labels 3 and 6; `records.jsonl` is
-//! written to the system's temporary folder). The `pinch` command runs the same machine inside
-//! a rayon pool (`ThreadPool::install`), which makes the simulated cell about a fifth faster:
-//! rapier's parallel step then runs on the calling thread too instead of waking the pool's.
+//! (defaults: 3 attempts, seed 0, a pile of 20 screws of labels 3 and 6; the records go to
+//! `pinch-sort-in-sim-<process id>.jsonl` in the system's temporary folder). The machine runs
+//! on a worker of a rayon pool, as the `pinch` command runs it: rapier's parallel step then
+//! takes part in its own work instead of waking the pool's threads and sleeping at every call,
+//! which makes the simulated cell about a fifth faster.
 
 use nalgebra::{Isometry3, Translation3};
 use pinch_classify::{ModelFiles, infer::Classifier};
@@ -20,7 +21,13 @@ use pinch_sim::world::{PileSpec, SimCell, SimWorld, WorldConfig};
 use pinch_tactile::{Perceiver, PerceptionConfig, sensor::Calibration};
 use std::path::Path;
 
-fn main() -> Result<(), Box<dyn std::error::Error>> {
+type Error = Box<dyn std::error::Error + Send + Sync>;
+
+fn main() -> Result<(), Error> {
+    rayon::ThreadPoolBuilder::new().build()?.install(sort)
+}
+
+fn sort() -> Result<(), Error> {
     let args: Vec<String> = std::env::args().collect();
     let attempts: usize = args.get(1).map_or(Ok(3), |s| s.parse())?;
     let seed: u64 = args.get(2).map_or(Ok(0), |s| s.parse())?;
@@ -60,8 +67,8 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     Ok(())
 }
 
-/// The cell's geometry and the machine's settings, as `pinch demo` sets them.
-fn pipeline_config(world: &SimWorld) -> Result<PipelineConfig, Box<dyn std::error::Error>> {
+/// The cell's geometry and the machine's settings, as `pinch demo` sets them except the bins.
+fn pipeline_config(world: &SimWorld) -> Result<PipelineConfig, Error> {
     let model = world.gripper().model();
     let bowl = &world.config().bowl;
     Ok(PipelineConfig {

@@ -16,10 +16,7 @@ use pinch_control::grasp::{ApproachStage, ApproachStep, GraspError};
 use pinch_control::{
     BowlRegion, ContactMeasurement, ControlError, GraspConfig, InHandController, approach_waypoints, plan_grasp,
 };
-use pinch_core::{
-    Arm, Clock, DepthCamera, DeviceError, Gripper, GripperJoints, GroundTruth, JointState, Pose, TactileFrame,
-    TactileSensor,
-};
+use pinch_core::{DeviceError, GripperJoints, JointState, Pose, TactileFrame};
 use pinch_kinematics::Side;
 use pinch_tactile::sensor::{write_depth_png_um, write_rgb_png};
 use pinch_tactile::{Perceiver, Perception};
@@ -27,17 +24,9 @@ use serde::{Deserialize, Serialize};
 use std::time::Instant;
 use thiserror::Error;
 
-/// The devices of one sorting cell.
-pub struct Cell {
-    pub arm: Box<dyn Arm>,
-    pub gripper: Box<dyn Gripper>,
-    pub camera: Box<dyn DepthCamera>,
-    pub right_sensor: Box<dyn TactileSensor>,
-    pub left_sensor: Box<dyn TactileSensor>,
-    pub clock: Box<dyn Clock>,
-    /// Simulation only: scoring information.
-    pub ground_truth: Option<Box<dyn GroundTruth>>,
-}
+/// The devices of one sorting cell (defined in `pinch-core`, so that a backend can build one
+/// without depending on the machine).
+pub use pinch_core::Cell;
 
 /// Where each class goes: flange poses above the bins.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]

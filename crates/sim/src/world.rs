@@ -877,8 +877,9 @@ impl SimWorld {
     }
 
     /// A debug event with what a phase (a wait or a move) cost: simulated time, rapier steps,
-    /// the objects dynamic at its end and wall time. `--log pinch_sim=debug` shows where an
-    /// attempt's time goes.
+    /// the objects dynamic at its end and wall time, with what decides whether a step runs
+    /// rapier at all (the pile's top, the gripper's lowest point, the object–gel contacts).
+    /// `--log pinch_sim=debug` shows where an attempt's time goes.
     fn log_phase(&self, phase: &'static str, start: PhaseStart) {
         if tracing::enabled!(tracing::Level::DEBUG) {
             let dynamic = self.remaining().filter(|(_, o)| self.physics.bodies[o.body].is_dynamic()).count();
@@ -890,7 +891,7 @@ impl SimWorld {
                 wall_s = start.wall.elapsed().as_secs_f64(),
                 pile_top_mm = self.pile_top_z * 1e3,
                 gripper_lowest_mm = self.gripper.lowest_z() * 1e3,
-                touching = self.contacts.iter().map(|c| c.touching.len()).sum::<usize>(),
+                gel_contacts = self.contacts.iter().map(|c| c.touching.len()).sum::<usize>(),
                 "world phase"
             );
         }

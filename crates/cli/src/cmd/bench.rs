@@ -270,12 +270,7 @@ fn world(run: &WorldRun, pile: pinch_sim::world::PileSpec, json: bool) -> anyhow
     }
     anyhow::ensure!(run.attempts > 0, "--attempts must be at least 1");
     anyhow::ensure!(run.steps > 0, "--steps must be at least 1");
-    let mut pool = rayon::ThreadPoolBuilder::new();
-    if let Some(threads) = run.threads {
-        pool = pool.num_threads(threads);
-    }
-    let pool = pool.build().context("building the thread pool")?;
-    let report = pool.install(|| time_world(run, pile))?;
+    let report = super::worker_pool(run.threads)?.install(|| time_world(run, pile))?;
     if json {
         println!("{}", serde_json::to_string_pretty(&report)?);
     } else {
@@ -359,8 +354,7 @@ fn classifier(run: &ClassifierRun, json: bool) -> anyhow::Result<()> {
         "--input-px must be in 32..={MAX_OUTPUT_PX} (the network divides it by 32), got {}",
         run.input_px
     );
-    let pool = rayon::ThreadPoolBuilder::new().num_threads(run.threads).build().context("building the thread pool")?;
-    let report = pool.install(|| time_network(run));
+    let report = super::worker_pool(Some(run.threads))?.install(|| time_network(run));
     if json {
         println!("{}", serde_json::to_string_pretty(&report)?);
     } else {

@@ -15,6 +15,19 @@ pub mod render;
 pub mod sim;
 pub mod train;
 
+/// A rayon pool of `threads` threads (None: `RAYON_NUM_THREADS`, else one per CPU) whose
+/// workers have the main thread's 8 MiB of stack, which the commands were written against
+/// (rayon's workers otherwise get Rust's 2 MiB default), and names that a panic report shows.
+pub fn worker_pool(threads: Option<usize>) -> anyhow::Result<rayon::ThreadPool> {
+    const STACK_BYTES: usize = 8 << 20;
+    let mut builder =
+        rayon::ThreadPoolBuilder::new().stack_size(STACK_BYTES).thread_name(|i| format!("pinch-worker-{i}"));
+    if let Some(threads) = threads {
+        builder = builder.num_threads(threads);
+    }
+    builder.build().map_err(|e| anyhow::anyhow!("starting the worker threads: {e}"))
+}
+
 /// How the classifier scores a crop, for every command that classifies.
 #[derive(clap::Args, Debug, Clone, Copy)]
 pub struct CropScoring {

@@ -60,10 +60,10 @@ impl SimCell {
         SimGroundTruth { cell: self.clone() }
     }
 
-    /// Every device of the cell, with the simulator's ground truth, as the sorting machine's
-    /// [`pinch_pipeline::Cell`] (side 0 is the right sensor).
-    pub fn pipeline_cell(&self) -> pinch_pipeline::Cell {
-        pinch_pipeline::Cell {
+    /// Every device of the cell, with the simulator's ground truth, as the sorting machine
+    /// drives them ([`pinch_core::Cell`]; side 0 is the right sensor).
+    pub fn pipeline_cell(&self) -> pinch_core::Cell {
+        pinch_core::Cell {
             arm: Box::new(self.arm()),
             gripper: Box::new(self.gripper()),
             camera: Box::new(self.depth_camera()),
