@@ -25,6 +25,12 @@ pub struct ObjectPrediction {
     pub probabilities: Vec<f32>,
 }
 
+/// How deep, metres, the shipped model (`models/classifier.safetensors`) saw grasped objects
+/// pressed into the gel: its last stages were fine-tuned on in-hand views held at this
+/// deformation (models/README.md, "Stages 3 and 4"), so a cell that classifies with it holds
+/// the object this deep (`InHandConfig::target_deformation_m`); deeper views it names worse.
+pub const SHIPPED_MODEL_HOLD_DEFORMATION_M: f64 = 0.008;
+
 /// A model ready to classify, on the flex CPU device.
 pub struct Classifier {
     net: ClassifierNet,

@@ -25,7 +25,7 @@ pub mod train;
 pub use checkpoint::{ModelFiles, ModelMeta, StoredPrecision, export_model};
 pub use classes::label_name;
 pub use config::TrainConfig;
-pub use infer::{Classifier, ObjectPrediction};
+pub use infer::{Classifier, ObjectPrediction, SHIPPED_MODEL_HOLD_DEFORMATION_M};
 pub use model::{ClassifierNet, NUM_CLASSES, NetConfig};
 pub use preprocess::{
     CHANNELS, ChannelStats, ClusterInput, CropConfig, PreprocessError, crop_centre, crop_cluster, crop_clusters,

@@ -11,7 +11,7 @@
 //! which makes the simulated cell about a fifth faster.
 
 use nalgebra::{Isometry3, Translation3};
-use pinch_classify::{ModelFiles, infer::Classifier};
+use pinch_classify::{Classifier, ModelFiles, SHIPPED_MODEL_HOLD_DEFORMATION_M};
 use pinch_control::grasp::{BowlRegion, GraspConfig};
 use pinch_control::inhand::{InHandConfig, InHandController};
 use pinch_pipeline::{
@@ -36,8 +36,7 @@ fn sort() -> Result<(), Error> {
     let calibration = Calibration::densetact_default();
     let world = SimWorld::new(WorldConfig { seed, pile, ..WorldConfig::default() }, calibration.clone())?;
     let config = pipeline_config(&world)?;
-    // The demo holds a grasped object 8 mm deep, the depth the shipped classifier was tuned on.
-    let inhand = InHandConfig { target_deformation_m: 0.008, ..InHandConfig::default() };
+    let inhand = InHandConfig { target_deformation_m: SHIPPED_MODEL_HOLD_DEFORMATION_M, ..InHandConfig::default() };
     let controller = InHandController::new(inhand, world.gripper().model().clone())?;
     let model = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../models/classifier.safetensors");
     let classifier = Classifier::load(&ModelFiles::new(&model), Some(&calibration))?;

@@ -96,8 +96,8 @@ pub struct DemoConfig {
 /// held by its head (as most grasps out of the pile hold it) dents the 15.5 mm gel along its
 /// shank only when pressed in deeper than the head's 2.3 mm step above the shank plus the gel's
 /// curvature away from it: at 5 mm the three lengths leave the same dent, at 8 mm they do not.
-/// The shipped classifier's last stage was trained on such views (models/README.md, stage 3).
-pub const DEMO_HOLD_DEFORMATION_M: f64 = 0.008;
+/// The shipped classifier's last stages were trained on such views (models/README.md, stage 3).
+pub const DEMO_HOLD_DEFORMATION_M: f64 = pinch_classify::SHIPPED_MODEL_HOLD_DEFORMATION_M;
 
 impl Default for DemoConfig {
     fn default() -> Self {
