@@ -12,7 +12,7 @@
 
 use nalgebra::{Isometry3, Translation3};
 use pinch_classify::{Classifier, ModelFiles, SHIPPED_MODEL_HOLD_DEFORMATION_M};
-use pinch_control::grasp::{BowlRegion, GraspConfig};
+use pinch_control::grasp::GraspConfig;
 use pinch_control::inhand::{InHandConfig, InHandController};
 use pinch_pipeline::{
     Algorithms, BinLayout, FingerWait, Pipeline, PipelineConfig, RecordWriter, RunHeader, TactileClosing,
@@ -69,10 +69,9 @@ fn sort() -> Result<(), Error> {
 /// The cell's geometry and the machine's settings, as `pinch demo` sets them except the bins.
 fn pipeline_config(world: &SimWorld) -> Result<PipelineConfig, Error> {
     let model = world.gripper().model();
-    let bowl = &world.config().bowl;
     Ok(PipelineConfig {
         grasp: GraspConfig::default(),
-        bowl: BowlRegion { rim_centre_w: bowl.rim_centre_w(), rim_radius_m: 0.5 * bowl.rim_diameter_m },
+        bowl: world.config().bowl.region(),
         flange_to_gripper: world.gripper().mount(),
         open_posture: model.facing_posture(0.045)?,
         closed_posture: model.facing_posture(0.026)?,

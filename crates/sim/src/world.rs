@@ -174,6 +174,11 @@ impl BowlConfig {
     pub fn rim_centre_w(&self) -> Point3<f64> {
         Point3::new(self.centre_xy_m[0], self.centre_xy_m[1], self.rim_z())
     }
+
+    /// The bowl as the grasp planner sees it: the rim's centre and radius.
+    pub fn region(&self) -> pinch_control::grasp::BowlRegion {
+        pinch_control::grasp::BowlRegion { rim_centre_w: self.rim_centre_w(), rim_radius_m: 0.5 * self.rim_diameter_m }
+    }
 }
 
 /// The most objects a pile may hold: ten times the paper's 450, far more than a 150 mm bowl

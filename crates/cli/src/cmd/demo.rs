@@ -12,7 +12,7 @@ use anyhow::{Context, ensure};
 use indicatif::{ProgressBar, ProgressStyle};
 use nalgebra::{Isometry3, Translation3};
 use pinch_classify::{Classifier, ModelFiles};
-use pinch_control::{BowlRegion, GraspConfig, InHandConfig, InHandController};
+use pinch_control::{GraspConfig, InHandConfig, InHandController};
 use pinch_pipeline::{
     Algorithms, AttemptRecord, BinLayout, FingerWait, FrameSink, Outcome, Pipeline, PipelineConfig, RecordWriter,
     RunHeader, RunReport, Start, TactileClosing, report,
@@ -222,10 +222,9 @@ fn closing_name(closing: Option<&TactileClosing>) -> String {
 
 fn pipeline_config(world: &SimWorld, args: &Args, config: &DemoConfig) -> anyhow::Result<PipelineConfig> {
     let model = world.gripper().model();
-    let bowl = &world.config().bowl;
     Ok(PipelineConfig {
         grasp: config.grasp,
-        bowl: BowlRegion { rim_centre_w: bowl.rim_centre_w(), rim_radius_m: 0.5 * bowl.rim_diameter_m },
+        bowl: world.config().bowl.region(),
         flange_to_gripper: world.gripper().mount(),
         open_posture: model.facing_posture(0.045)?,
         closed_posture: model.facing_posture(0.026)?,

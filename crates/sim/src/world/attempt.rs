@@ -15,9 +15,7 @@
 use super::{SimWorld, WorldError, record};
 use crate::tactile::{RenderOptions, TactileRender};
 use pinch_control::closing::{ClosingOutcome, TactileClosing};
-use pinch_control::grasp::{
-    ApproachStage, ApproachStep, BowlRegion, GraspConfig, GraspPlan, approach_waypoints, plan_grasp,
-};
+use pinch_control::grasp::{ApproachStage, ApproachStep, GraspConfig, GraspPlan, approach_waypoints, plan_grasp};
 use pinch_control::inhand::{ContactMeasurement, InHandConfig, InHandController, off_apex_rad};
 use pinch_kinematics::Side;
 use pinch_tactile::{Perceiver, Perception, PerceptionConfig};
@@ -363,10 +361,7 @@ pub fn run_attempt(
     set_fingers(world, config.open_separation_m, config).map_err(failed)?;
     move_flange(world, &world.home_flange(), config).map_err(failed)?;
     let frame = world.capture_depth();
-    let bowl = BowlRegion {
-        rim_centre_w: world.config().bowl.rim_centre_w(),
-        rim_radius_m: 0.5 * world.config().bowl.rim_diameter_m,
-    };
+    let bowl = world.config().bowl.region();
     let mut tactile: Option<(TactileRender, TactileRender)> = None;
     match plan_grasp(&frame, &bowl, &config.grasp) {
         Err(e) => outcome.plan_error = Some(e.to_string()),
