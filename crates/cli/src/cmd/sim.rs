@@ -128,7 +128,8 @@ struct GraspArgs {
     /// `TactileClosing::touched_at_start_needs_both`).
     #[arg(long)]
     right_only_at_start: bool,
-    /// How far below the pile's highest point the tool point aims, millimetres.
+    /// How far below p_mean (the mean of the highest points around the pile's top) the tool
+    /// point aims, millimetres; negative: above it (default −3, `GraspConfig::grasp_depth_m`).
     #[arg(long)]
     grasp_depth_mm: Option<f64>,
     /// Wrist camera position on the flange, metres: X,Y,Z.
