@@ -348,6 +348,28 @@ impl InHandController {
     }
 }
 
+/// The held object's extent along the line through both fingertip centres, metres (beyond the
+/// paper: the object's size from proprioception and the two dents). It is the centres' distance
+/// at the joint values `q` (forward kinematics), less two undeformed gel radii, plus each
+/// fingertip's dent, `dents_m` = [right, left] (a fingertip whose perception finds no cluster
+/// counts 0, so the figure is then short by less than perception's 3 mm threshold). Once the
+/// in-hand controller has centred the contact on the apexes, it is the object's width on that
+/// line: in simulation a #10-24 screw pinched across its head measures the head's 9.47 mm.
+pub fn pinch_extent_m(
+    gripper: &GripperModel,
+    q: &GripperJoints,
+    gel_radius_m: f64,
+    dents_m: [f64; 2],
+) -> Result<f64, ControlError> {
+    check_finite(q, None)?;
+    if let Some(v) = [gel_radius_m, dents_m[0], dents_m[1]].into_iter().find(|v| !v.is_finite()) {
+        return Err(ControlError::NonFinite { what: "the gel radius or a dent", value: v });
+    }
+    let tips = gripper.fk(q)?;
+    let separation_m = (tips.left.translation.vector - tips.right.translation.vector).norm();
+    Ok(separation_m - 2.0 * gel_radius_m + dents_m[0] + dents_m[1])
+}
+
 /// Angle of a point in a fingertip frame from the gel's apex (+z), radians.
 pub fn off_apex_rad(p_tip: &Point3<f64>) -> f64 {
     p_tip.coords.xy().norm().atan2(p_tip.z)
@@ -466,6 +488,24 @@ mod tests {
 
     fn measurement(p: [f64; 3], depth: f64) -> ContactMeasurement {
         ContactMeasurement { p_obj_tip_m: Point3::from(p), deformation_m: depth }
+    }
+
+    #[test]
+    fn pinch_extent_is_the_gap_between_the_undeformed_gels_plus_both_dents() {
+        let g = GripperModel::pinch().unwrap();
+        // Facing at 24 mm, two 15.5 mm gels dented 8 mm and 8.5 mm: 24 − 31 + 16.5 = 9.5 mm.
+        let q = g.facing_posture(0.024).unwrap();
+        let extent = pinch_extent_m(&g, &q, 0.0155, [0.008, 0.0085]).unwrap();
+        assert!((extent - 0.0095).abs() < 1e-9, "{extent}");
+        // Rolled off the facing posture the centres move apart, and the extent with them.
+        let mut rolled = q;
+        rolled[1] += 0.05;
+        rolled[5] += 0.05;
+        assert!(pinch_extent_m(&g, &rolled, 0.0155, [0.008, 0.0085]).unwrap() > extent + 1e-3);
+        let mut broken = q;
+        broken[3] = f64::NAN;
+        assert!(matches!(pinch_extent_m(&g, &broken, 0.0155, [0.0; 2]), Err(ControlError::NonFinite { .. })));
+        assert!(matches!(pinch_extent_m(&g, &q, 0.0155, [f64::INFINITY, 0.0]), Err(ControlError::NonFinite { .. })));
     }
 
     #[test]

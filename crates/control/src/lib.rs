@@ -20,5 +20,6 @@ pub use grasp::{
 };
 pub use inhand::{
     ContactMeasurement, ControlError, InHandConfig, InHandController, InHandPlant, InHandRun, InHandStep,
+    pinch_extent_m,
 };
 pub use rolling::{RollingContactModel, RollingParams, RollingTrialConfig, SimulationReport, simulate_trials};

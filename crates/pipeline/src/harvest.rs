@@ -266,6 +266,7 @@ mod tests {
             prediction_both: None,
             control_steps: None,
             left_led_control_steps: 0,
+            pinch_extent_m: None,
             outcome: Outcome::Rejected { label: 21 },
             frames,
             backend: Default::default(),

@@ -14,7 +14,8 @@ use pinch_control::ClosingOutcome;
 pub use pinch_control::TactileClosing;
 use pinch_control::grasp::{ApproachStage, ApproachStep, GraspError};
 use pinch_control::{
-    BowlRegion, ContactMeasurement, ControlError, GraspConfig, InHandController, approach_waypoints, plan_grasp,
+    BowlRegion, ContactMeasurement, ControlError, GraspConfig, InHandController, approach_waypoints, pinch_extent_m,
+    plan_grasp,
 };
 use pinch_core::{DeviceError, GripperJoints, JointState, Pose, TactileFrame};
 use pinch_kinematics::Side;
@@ -175,6 +176,7 @@ struct Scratch {
     prediction_both: Option<Prediction>,
     control_steps: Option<usize>,
     left_led_control_steps: usize,
+    pinch_extent_m: Option<f64>,
     outcome: Option<Outcome>,
 }
 
@@ -238,6 +240,7 @@ impl Pipeline {
                     prediction_both: scratch.prediction_both,
                     control_steps: scratch.control_steps,
                     left_led_control_steps: scratch.left_led_control_steps,
+                    pinch_extent_m: scratch.pinch_extent_m,
                     outcome,
                     frames: scratch.frames,
                     backend: Default::default(),
@@ -549,6 +552,7 @@ impl Pipeline {
         let (right, right_perception) = self.sense(Side::Right, State::Classification)?;
         let (left, left_perception) = self.sense(Side::Left, State::Classification)?;
         self.record_ground_truth(scratch);
+        scratch.pinch_extent_m = self.pinch_extent(&right_perception, &left_perception)?;
         self.save_frames(scratch, &[("right", &right), ("left", &left)])?;
         let right_view = TactileView { frame: &right, perception: &right_perception };
         let left_view = TactileView { frame: &left, perception: &left_perception };
@@ -565,6 +569,26 @@ impl Pipeline {
             return go(State::Initial, format!("label {} (two objects or a plane): released", prediction.label));
         }
         go(State::Sort, format!("label {} ({:.0} %)", prediction.label, 100.0 * prediction.confidence))
+    }
+
+    /// The held object's extent between the fingertips ([`pinch_extent_m`]) as the gripper
+    /// stands; None where neither fingertip sees a contact.
+    fn pinch_extent(&mut self, right: &Perception, left: &Perception) -> Result<Option<f64>, PipelineError> {
+        let dent = |p: &Perception| p.largest().map(|c| c.deformation_depth_m);
+        let dents = [dent(right), dent(left)];
+        if dents.iter().all(Option::is_none) {
+            return Ok(None);
+        }
+        let failed = |detail: String| PipelineError::Algorithm { state: State::Classification, detail };
+        let joints = self.cell.gripper.joint_state().map_err(device(State::Classification))?;
+        let q = joints
+            .gripper_positions()
+            .ok_or_else(|| failed(format!("the gripper reports {} joints, not 8", joints.positions_rad.len())))?;
+        let gel_radius_m = self.algorithms.perceiver.calibration().radius_m();
+        let dents_m = dents.map(|d| d.unwrap_or(0.0));
+        pinch_extent_m(self.algorithms.controller.gripper(), &q, gel_radius_m, dents_m)
+            .map(Some)
+            .map_err(|e| failed(format!("pinch extent: {e}")))
     }
 
     fn save_frames(&self, scratch: &mut Scratch, frames: &[(&str, &TactileFrame)]) -> Result<(), PipelineError> {

@@ -44,6 +44,12 @@ pub struct AttemptRecord {
     /// (both sensors in use; 0 in records written before this field).
     #[serde(default)]
     pub left_led_control_steps: usize,
+    /// The held object's extent along the line through both fingertip centres at the
+    /// classification, metres ([`pinch_control::pinch_extent_m`]: from the joints and both
+    /// dents); None where neither fingertip saw a contact there, or in records written before
+    /// this field.
+    #[serde(default)]
+    pub pinch_extent_m: Option<f64>,
     pub outcome: Outcome,
     /// Frames saved during the attempt.
     pub frames: Vec<PathBuf>,
@@ -198,6 +204,7 @@ mod tests {
             prediction_both: Some(Prediction { label: 3, confidence: 0.95 }),
             control_steps: Some(7),
             left_led_control_steps: 0,
+            pinch_extent_m: None,
             outcome: Outcome::Sorted { label: 3 },
             frames: vec![],
             backend: Default::default(),

@@ -97,6 +97,38 @@ pub struct StateTime {
     pub mean_s: f64,
 }
 
+/// How the single objects of one label were held at the classification: the spread of their
+/// pinch extents ([`AttemptRecord::pinch_extent_m`]), millimetres. A #10-24 screw pinched across
+/// its head measures about 9.5 mm, one held along its axis its length.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct HeldExtent {
+    pub label: u8,
+    /// Classified attempts that held this object alone and recorded an extent.
+    pub attempts: usize,
+    pub min_mm: f64,
+    pub median_mm: f64,
+    pub max_mm: f64,
+}
+
+/// [`HeldExtent`] per label held alone, in label order.
+fn held_extents(records: &[AttemptRecord]) -> Vec<HeldExtent> {
+    let mut by_label: BTreeMap<u8, Vec<f64>> = BTreeMap::new();
+    for r in records.iter().filter(|r| holds_one_object(r)) {
+        if let Some(extent_m) = r.pinch_extent_m {
+            by_label.entry(truth_of(r)).or_default().push(extent_m * 1e3);
+        }
+    }
+    by_label
+        .into_iter()
+        .map(|(label, mut mm)| {
+            mm.sort_by(f64::total_cmp);
+            let median_mm =
+                if mm.len() % 2 == 1 { mm[mm.len() / 2] } else { 0.5 * (mm[mm.len() / 2 - 1] + mm[mm.len() / 2]) };
+            HeldExtent { label, attempts: mm.len(), min_mm: mm[0], median_mm, max_mm: mm[mm.len() - 1] }
+        })
+        .collect()
+}
+
 /// The summary of a run's records.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct RunReport {
@@ -118,6 +150,8 @@ pub struct RunReport {
     /// Which setting the machine acted on.
     pub acted_on_both: bool,
     pub state_times: Vec<StateTime>,
+    /// How the single objects were held, per label.
+    pub held_extents: Vec<HeldExtent>,
     pub wall_s: f64,
     pub mean_attempt_wall_s: f64,
 }
@@ -233,6 +267,7 @@ impl RunReport {
             })),
             acted_on_both,
             state_times,
+            held_extents: held_extents(records),
             wall_s,
             mean_attempt_wall_s: wall_s / records.len().max(1) as f64,
         }
@@ -394,6 +429,7 @@ pub fn markdown(report: &RunReport, title_line: &str, figures: &ReportFigures) -
         let _ = writeln!(md, "| {:?} | {} | {:.1} | {:.3} |", t.state, t.visits, t.total_s, t.mean_s);
     }
     let _ = writeln!(md, "\nWhole run: {:.1} s, {:.2} s per attempt.\n", report.wall_s, report.mean_attempt_wall_s);
+    held_extents_section(&mut md, &report.held_extents);
     if !figures.frames.is_empty() {
         let _ = writeln!(md, "## Sample tactile frames (at classification)\n");
         for (caption, path) in &figures.frames {
@@ -404,6 +440,22 @@ pub fn markdown(report: &RunReport, title_line: &str, figures: &ReportFigures) -
 }
 
 /// Writes the confusion PNGs beside `report.md` in `dir`, and the report itself (atomically).
+fn held_extents_section(md: &mut String, extents: &[HeldExtent]) {
+    if extents.is_empty() {
+        return;
+    }
+    let _ = writeln!(md, "## How single objects were held (extent between the fingertips at classification)\n");
+    let _ =
+        writeln!(md, "The fingertip centres' distance less both gel radii plus both dents: an object's width along");
+    let _ = writeln!(md, "the line through the fingertip centres (a #10-24 screw across its head: about 9.5 mm).\n");
+    let _ = writeln!(md, "| label | attempts | min mm | median mm | max mm |\n|---:|---:|---:|---:|---:|");
+    for e in extents {
+        let _ =
+            writeln!(md, "| {} | {} | {:.1} | {:.1} | {:.1} |", e.label, e.attempts, e.min_mm, e.median_mm, e.max_mm);
+    }
+    let _ = writeln!(md);
+}
+
 pub fn write_report(
     dir: &Path,
     report: &RunReport,
@@ -443,10 +495,38 @@ mod tests {
             prediction_both: p(both),
             control_steps: None,
             left_led_control_steps: 0,
+            pinch_extent_m: None,
             outcome,
             frames: vec![],
             backend: Default::default(),
         }
+    }
+
+    #[test]
+    fn the_extents_of_single_objects_are_summarised_per_label() {
+        let held = |truth: &[u8], extent_mm: Option<f64>| AttemptRecord {
+            pinch_extent_m: extent_mm.map(|mm| mm * 1e-3),
+            ..record(truth, Some(truth[0]), Some(truth[0]), Outcome::Sorted { label: truth[0] })
+        };
+        let records = vec![
+            held(&[3], Some(9.5)),
+            held(&[3], Some(16.0)),
+            held(&[3], Some(9.4)),
+            held(&[8], Some(9.47)),
+            held(&[8], Some(12.0)),
+            held(&[8], None),
+            held(&[3, 8], Some(19.0)),
+        ];
+        let report = RunReport::new(&records, &[21, 22], true);
+        let summary: Vec<(u8, usize, f64, f64, f64)> =
+            report.held_extents.iter().map(|e| (e.label, e.attempts, e.min_mm, e.median_mm, e.max_mm)).collect();
+        let close = |a: f64, b: f64| (a - b).abs() < 1e-9;
+        assert_eq!(summary.len(), 2, "two objects held together are not a label's: {summary:?}");
+        let (l3, l8) = (summary[0], summary[1]);
+        assert!(l3.0 == 3 && l3.1 == 3 && close(l3.2, 9.4) && close(l3.3, 9.5) && close(l3.4, 16.0), "{l3:?}");
+        assert!(l8.0 == 8 && l8.1 == 2 && close(l8.3, 0.5 * (9.47 + 12.0)), "the even count's median: {l8:?}");
+        let md = markdown(&report, "test", &ReportFigures::default());
+        assert!(md.contains("| 3 | 3 | 9.4 | 9.5 | 16.0 |"), "{md}");
     }
 
     #[test]
@@ -488,6 +568,7 @@ mod tests {
         assert_eq!((report.both_against_right.only_first, report.both_against_right.only_second), (1, 0));
         assert!(md.contains("1 attempt succeeded with both only, 0 attempts with the right one only"), "{md}");
         assert!(md.contains("7 → 5 ×1"), "{md}");
+        assert!(report.held_extents.is_empty() && !md.contains("How single objects were held"), "no extent recorded");
         let json = serde_json::to_value(&report).expect("the report serialises to JSON");
         let entry = serde_json::json!({"truth": 7, "predicted": 5, "count": 1});
         assert!(json["right_only"]["confusion"].as_array().unwrap().contains(&entry), "{json}");

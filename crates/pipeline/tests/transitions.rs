@@ -500,6 +500,32 @@ fn run_two_sensors(right: Vec<Touch>, left: Vec<Touch>, both_sensors: bool, clos
 }
 
 #[test]
+fn the_record_gives_the_held_objects_extent_between_the_fingertips() {
+    // Both gels dented 5 mm at their apexes from the start: the closing stops at its 40 mm
+    // start, control converges at once, and 40 − 2 × 15.5 + 5 + 5 = 19 mm lie between them.
+    let extent = |left: Touch, both_sensors: bool| {
+        let log = Log::default();
+        let mut p =
+            pipeline(Script { camera: vec![true], right: vec![CENTRED], labels: vec![5], ..Script::default() }, &log);
+        p.cell.left_sensor = Box::new(ScriptedSensor {
+            calibration: Calibration::densetact_default(),
+            script: vec![left].into(),
+            last: left,
+        });
+        p.config.use_both_sensors = both_sensors;
+        p.config.tactile_closing = Some(TactileClosing::default());
+        let (record, _) = p.run_attempt(0, Start::Initial);
+        assert_eq!(record.outcome, Outcome::Sorted { label: 5 });
+        record.pinch_extent_m.expect("a contact was seen at the classification")
+    };
+    let both = extent(CENTRED, true);
+    assert!((both - 0.019).abs() < 2e-4, "both dents: {both} m");
+    // The left gel untouched: the right dent alone, on the right sensor's own 40 mm stop.
+    let right = extent(Touch::Nothing, false);
+    assert!((right - 0.014).abs() < 2e-4, "the right dent alone: {right} m");
+}
+
+#[test]
 fn a_closing_on_both_fingertips_waits_for_the_left_one_too() {
     let pinched = Touch::Dent { offset_rad: 20f64.to_radians() };
     let nothing = Touch::Nothing;

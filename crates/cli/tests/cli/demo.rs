@@ -58,7 +58,17 @@ fn assert_matches_ground_truth(record: &AttemptRecord) {
     held.sort_unstable();
     let (binned, _knocked) = left_bowl_labels(record);
     match record.outcome {
-        Outcome::Sorted { .. } => assert_eq!(binned, held, "attempt {}", record.attempt),
+        Outcome::Sorted { .. } => {
+            assert_eq!(binned, held, "attempt {}", record.attempt);
+            // The pile's longest screw, #10-24 × 1/2 in, is 16 mm from its head's top to its tip.
+            let extent = record.pinch_extent_m.filter(|e| (0.0..0.020).contains(e));
+            assert!(
+                held.len() > 1 || extent.is_some(),
+                "attempt {}: extent {:?}",
+                record.attempt,
+                record.pinch_extent_m
+            );
+        }
         Outcome::SafeStop { ref reason } => panic!("attempt {} stopped: {reason}", record.attempt),
         _ => assert!(binned.is_empty(), "attempt {}: {:?}", record.attempt, record.backend),
     }
