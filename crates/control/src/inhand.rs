@@ -497,11 +497,11 @@ mod tests {
         let q = g.facing_posture(0.024).unwrap();
         let extent = pinch_extent_m(&g, &q, 0.0155, [0.008, 0.0085]).unwrap();
         assert!((extent - 0.0095).abs() < 1e-9, "{extent}");
-        // Rolled off the facing posture the centres move apart, and the extent with them.
-        let mut rolled = q;
-        rolled[1] += 0.05;
-        rolled[5] += 0.05;
-        assert!(pinch_extent_m(&g, &rolled, 0.0155, [0.008, 0.0085]).unwrap() > extent + 1e-3);
+        // Both fingers opened at joint 2: the centres move apart, and the extent with them.
+        let mut opened = q;
+        opened[1] += 0.05;
+        opened[5] += 0.05;
+        assert!(pinch_extent_m(&g, &opened, 0.0155, [0.008, 0.0085]).unwrap() > extent + 1e-3);
         let mut broken = q;
         broken[3] = f64::NAN;
         assert!(matches!(pinch_extent_m(&g, &broken, 0.0155, [0.0; 2]), Err(ControlError::NonFinite { .. })));

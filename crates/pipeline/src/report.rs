@@ -20,7 +20,7 @@
 //! the attempts where they disagree (exact McNemar test, [`crate::stats`]): a run's attempts
 //! diverge chaotically, so two runs' bare percentages differ by several points by chance alone.
 
-use crate::stats::{Interval, PairedComparison, Proportion, REPORTED_CONFIDENCE};
+use crate::stats::{Interval, PairedComparison, Proportion, REPORTED_CONFIDENCE, median_of_sorted};
 use crate::{AttemptRecord, Outcome, Prediction, State};
 use serde::Serialize;
 use std::collections::BTreeMap;
@@ -122,8 +122,7 @@ fn held_extents(records: &[AttemptRecord]) -> Vec<HeldExtent> {
         .into_iter()
         .map(|(label, mut mm)| {
             mm.sort_by(f64::total_cmp);
-            let median_mm =
-                if mm.len() % 2 == 1 { mm[mm.len() / 2] } else { 0.5 * (mm[mm.len() / 2 - 1] + mm[mm.len() / 2]) };
+            let median_mm = median_of_sorted(&mm).expect("a label is listed with its first extent");
             HeldExtent { label, attempts: mm.len(), min_mm: mm[0], median_mm, max_mm: mm[mm.len() - 1] }
         })
         .collect()
@@ -439,7 +438,7 @@ pub fn markdown(report: &RunReport, title_line: &str, figures: &ReportFigures) -
     md
 }
 
-/// Writes the confusion PNGs beside `report.md` in `dir`, and the report itself (atomically).
+/// The report's table of [`HeldExtent`]s; nothing when no attempt recorded an extent.
 fn held_extents_section(md: &mut String, extents: &[HeldExtent]) {
     if extents.is_empty() {
         return;
@@ -456,6 +455,7 @@ fn held_extents_section(md: &mut String, extents: &[HeldExtent]) {
     let _ = writeln!(md);
 }
 
+/// Writes the confusion PNGs beside `report.md` in `dir`, and the report itself (atomically).
 pub fn write_report(
     dir: &Path,
     report: &RunReport,

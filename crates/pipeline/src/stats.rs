@@ -107,9 +107,30 @@ pub fn mcnemar_exact_p(b: usize, c: usize) -> f64 {
     (2.0 * tail).min(1.0)
 }
 
+/// The median of values sorted in ascending order: the middle one, or the mean of the two middle
+/// ones; None for no values. (`pinch sim grasp`'s and `pinch bench`'s medians, and the demo
+/// report's extents.)
+pub fn median_of_sorted(sorted: &[f64]) -> Option<f64> {
+    let n = sorted.len();
+    match n {
+        0 => None,
+        _ if n % 2 == 1 => Some(sorted[n / 2]),
+        _ => Some(0.5 * (sorted[n / 2 - 1] + sorted[n / 2])),
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_median_of_an_even_count_is_the_mean_of_the_middle_two() {
+        assert_eq!(median_of_sorted(&[]), None);
+        assert_eq!(median_of_sorted(&[4.0]), Some(4.0));
+        assert_eq!(median_of_sorted(&[1.0, 3.0]), Some(2.0));
+        assert_eq!(median_of_sorted(&[1.0, 2.0, 9.0]), Some(2.0));
+        assert_eq!(median_of_sorted(&[1.0, 2.0, 4.0, 9.0]), Some(3.0));
+    }
 
     #[test]
     fn wilson_interval_matches_the_closed_form_at_known_points() {

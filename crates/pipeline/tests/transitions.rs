@@ -484,6 +484,18 @@ fn the_default_closing_stops_where_it_senses_the_pinch() {
 /// One attempt, sorted as label 5, whose right and left fingertips read `right` and `left` in
 /// turn, with `closing` on a cell reading both sensors or the right one only; the commands sent.
 fn run_two_sensors(right: Vec<Touch>, left: Vec<Touch>, both_sensors: bool, closing: TactileClosing) -> Log {
+    let (record, log) = run_two_sensors_for_record(right, left, both_sensors, closing);
+    assert_eq!(record.outcome, Outcome::Sorted { label: 5 });
+    log
+}
+
+/// One attempt with scripted right and left fingertips, its record and the devices' log.
+fn run_two_sensors_for_record(
+    right: Vec<Touch>,
+    left: Vec<Touch>,
+    both_sensors: bool,
+    closing: TactileClosing,
+) -> (AttemptRecord, Log) {
     let log = Log::default();
     let script = Script { camera: vec![true], right, labels: vec![5], ..Script::default() };
     let mut p = pipeline(script, &log);
@@ -495,8 +507,7 @@ fn run_two_sensors(right: Vec<Touch>, left: Vec<Touch>, both_sensors: bool, clos
     p.config.use_both_sensors = both_sensors;
     p.config.tactile_closing = Some(closing);
     let (record, _) = p.run_attempt(0, Start::Initial);
-    assert_eq!(record.outcome, Outcome::Sorted { label: 5 });
-    log
+    (record, log)
 }
 
 #[test]
@@ -504,17 +515,8 @@ fn the_record_gives_the_held_objects_extent_between_the_fingertips() {
     // Both gels dented 5 mm at their apexes from the start: the closing stops at its 40 mm
     // start, control converges at once, and 40 − 2 × 15.5 + 5 + 5 = 19 mm lie between them.
     let extent = |left: Touch, both_sensors: bool| {
-        let log = Log::default();
-        let mut p =
-            pipeline(Script { camera: vec![true], right: vec![CENTRED], labels: vec![5], ..Script::default() }, &log);
-        p.cell.left_sensor = Box::new(ScriptedSensor {
-            calibration: Calibration::densetact_default(),
-            script: vec![left].into(),
-            last: left,
-        });
-        p.config.use_both_sensors = both_sensors;
-        p.config.tactile_closing = Some(TactileClosing::default());
-        let (record, _) = p.run_attempt(0, Start::Initial);
+        let (record, _) =
+            run_two_sensors_for_record(vec![CENTRED], vec![left], both_sensors, TactileClosing::default());
         assert_eq!(record.outcome, Outcome::Sorted { label: 5 });
         record.pinch_extent_m.expect("a contact was seen at the classification")
     };

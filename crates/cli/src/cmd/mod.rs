@@ -82,16 +82,7 @@ pub fn say(bar: &indicatif::ProgressBar, line: String) {
     }
 }
 
-/// The median of values sorted in ascending order: the middle one, or the mean of the two middle
-/// ones; None for no values.
-pub fn median_of_sorted(sorted: &[f64]) -> Option<f64> {
-    let n = sorted.len();
-    match n {
-        0 => None,
-        _ if n % 2 == 1 => Some(sorted[n / 2]),
-        _ => Some(0.5 * (sorted[n / 2 - 1] + sorted[n / 2])),
-    }
-}
+pub use pinch_pipeline::stats::median_of_sorted;
 
 /// [`pinch_core::fs::write_files_together`] for a command's `--out DIR`: the folder gains all of
 /// the command's files or none of them.
@@ -103,18 +94,4 @@ pub fn write_files_together(
     let io_error =
         |path: std::path::PathBuf, e: std::io::Error| anyhow::Error::new(e).context(path.display().to_string());
     pinch_core::fs::write_files_together(dir, io_error, write).with_context(|| format!("--out {}", dir.display()))
-}
-
-#[cfg(test)]
-mod tests {
-    use super::median_of_sorted;
-
-    #[test]
-    fn the_median_of_an_even_count_is_the_mean_of_the_middle_two() {
-        assert_eq!(median_of_sorted(&[]), None);
-        assert_eq!(median_of_sorted(&[4.0]), Some(4.0));
-        assert_eq!(median_of_sorted(&[1.0, 3.0]), Some(2.0));
-        assert_eq!(median_of_sorted(&[1.0, 2.0, 9.0]), Some(2.0));
-        assert_eq!(median_of_sorted(&[1.0, 2.0, 4.0, 9.0]), Some(3.0));
-    }
 }
