@@ -16,10 +16,10 @@
 //! at batch 1 and 8 and one Adam training step at batch 8. `benches/classifier_torch.py` runs it
 //! and times the same network in PyTorch in the same run, for the comparison.
 
-use super::median_of_sorted;
 use anyhow::Context;
 use nalgebra::{Isometry3, Rotation3, Translation3, UnitQuaternion, Vector3};
 use pinch_classify::preprocess::MAX_OUTPUT_PX;
+use pinch_pipeline::stats::median_of_sorted;
 use pinch_sim::tactile::{PlacedObject, RenderOptions, press_to_depth, render};
 use pinch_tactile::cloud_io::{npy_bytes, write_atomic};
 use pinch_tactile::dbscan::dbscan;

@@ -82,8 +82,6 @@ pub fn say(bar: &indicatif::ProgressBar, line: String) {
     }
 }
 
-pub use pinch_pipeline::stats::median_of_sorted;
-
 /// [`pinch_core::fs::write_files_together`] for a command's `--out DIR`: the folder gains all of
 /// the command's files or none of them.
 pub fn write_files_together(

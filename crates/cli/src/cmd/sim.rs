@@ -550,7 +550,7 @@ fn summarise(
         convergence_rate: converged.len() as f64 / inhand.len().max(1) as f64,
         mean_inhand_steps: converged.iter().map(|h| h.steps as f64).sum::<f64>() / converged.len().max(1) as f64,
         mean_attempt_wall_s: walls.iter().sum::<f64>() / n,
-        median_attempt_wall_s: super::median_of_sorted(&walls).unwrap_or(0.0),
+        median_attempt_wall_s: pinch_pipeline::stats::median_of_sorted(&walls).unwrap_or(0.0),
         mean_attempt_sim_s: outcomes.iter().map(|o| o.sim_time_s).sum::<f64>() / n,
         outcomes,
     }
