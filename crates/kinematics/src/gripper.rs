@@ -177,6 +177,44 @@ impl GripperModel {
         Ok(std::array::from_fn(|i| finger[i % FINGER_DOF]))
     }
 
+    /// The posture `q` with both fingertip centres `by_m` further apart and every fingertip
+    /// orientation unchanged: joint 2 of each finger turned open by δ and joint 3 back by δ
+    /// (their axes are parallel, so a fingertip's orientation depends on their sum only), δ
+    /// found by bisection through the FK. Loosens a pinch without rolling the fingertips.
+    pub fn widened(&self, q: &GripperJoints, by_m: f64) -> Result<GripperJoints, KinematicsError> {
+        let turned = |delta: f64| -> GripperJoints {
+            let mut out = *q;
+            for offset in [Side::Right.joint_offset(), Side::Left.joint_offset()] {
+                out[offset + 1] += delta;
+                out[offset + 2] -= delta;
+            }
+            out
+        };
+        let separation = |q: &GripperJoints| -> Result<f64, KinematicsError> {
+            let tips = self.fk(q)?;
+            Ok((tips.right.translation.vector - tips.left.translation.vector).norm())
+        };
+        let target = separation(q)? + by_m;
+        // The widest turn that keeps joints 2 and 3 of both fingers within their limits.
+        let room = |side: Side| {
+            let o = side.joint_offset();
+            (self.limits[o + 1].1 - q[o + 1]).min(q[o + 2] - self.limits[o + 2].0)
+        };
+        let widest = room(Side::Right).min(room(Side::Left));
+        if !(by_m.is_finite() && by_m >= 0.0) || widest < 0.0 || separation(&turned(widest))? < target {
+            return Err(KinematicsError::InvalidModel {
+                origin: "widened posture".into(),
+                detail: format!("joints 2 and 3 cannot part the fingertips {by_m} m further within their limits"),
+            });
+        }
+        let (mut lo, mut hi) = (0.0, widest);
+        for _ in 0..60 {
+            let mid = 0.5 * (lo + hi);
+            if separation(&turned(mid))? < target { lo = mid } else { hi = mid }
+        }
+        Ok(turned(0.5 * (lo + hi)))
+    }
+
     /// One fingertip frame and its 6×4 geometric Jacobian (rows v_x v_y v_z ω_x ω_y ω_z), in `G`.
     pub fn finger_kinematics(
         &self,
@@ -239,6 +277,27 @@ mod tests {
         let gap = tips.left.translation.vector - tips.right.translation.vector;
         assert!((gap.norm() - 0.026).abs() < 1e-9, "tip centres {gap} apart");
         assert!(g.facing_posture(0.5).is_err());
+    }
+
+    #[test]
+    fn a_widened_posture_parts_the_fingertips_without_turning_them() {
+        let g = GripperModel::pinch().unwrap();
+        let mut q = g.facing_posture(0.030).unwrap();
+        // A rolled grasp, as in-hand control leaves it: joints 1 and 4 turned, mirror-symmetric.
+        for o in [0, FINGER_DOF] {
+            q[o] += 0.2;
+            q[o + 3] -= 0.15;
+        }
+        let wide = g.widened(&q, 0.005).unwrap();
+        let (before, after) = (g.fk(&q).unwrap(), g.fk(&wide).unwrap());
+        let gap = |t: &FingertipPoses| (t.right.translation.vector - t.left.translation.vector).norm();
+        assert!((gap(&after) - gap(&before) - 0.005).abs() < 1e-9, "{} → {}", gap(&before), gap(&after));
+        for (a, b) in [(before.right, after.right), (before.left, after.left)] {
+            assert!(a.rotation.angle_to(&b.rotation) < 1e-9, "the fingertips keep their orientation");
+        }
+        assert!(g.within_limits(&wide, 0.0));
+        assert!(g.widened(&q, 0.5).is_err(), "half a metre is beyond the fingers' reach");
+        assert!(g.widened(&q, f64::NAN).is_err());
     }
 
     #[test]
