@@ -15,7 +15,7 @@ use pinch_classify::{Classifier, ModelFiles, SHIPPED_MODEL_HOLD_DEFORMATION_M};
 use pinch_control::grasp::GraspConfig;
 use pinch_control::inhand::{InHandConfig, InHandController};
 use pinch_pipeline::{
-    Algorithms, BinLayout, FingerWait, Pipeline, PipelineConfig, RecordWriter, RunHeader, TactileClosing,
+    Algorithms, BinLayout, FingerWait, Pipeline, PipelineConfig, RecordWriter, RunHeader, Singulation, TactileClosing,
 };
 use pinch_sim::world::{PileSpec, SimCell, SimWorld, WorldConfig};
 use pinch_tactile::{Perceiver, PerceptionConfig, sensor::Calibration};
@@ -82,6 +82,7 @@ fn pipeline_config(world: &SimWorld) -> Result<PipelineConfig, Error> {
         control_lost_frames: 1,
         max_detect_frames: 5,
         reject_labels: vec![21, 22],
+        singulation: Singulation::default(),
         use_both_sensors: true,
         bins: one_bin_beside_the_bowl(world),
     })

@@ -267,6 +267,7 @@ mod tests {
             control_steps: None,
             left_led_control_steps: 0,
             pinch_extent_m: None,
+            singulations: 0,
             outcome: Outcome::Rejected { label: 21 },
             frames,
             backend: Default::default(),

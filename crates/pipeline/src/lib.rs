@@ -3,7 +3,8 @@
 //! The sorting cell's finite-state machine, paper §IV-B: `initial` → `detect` (looping while the
 //! depth frame is inadequate) → `ready_for_grasp` → `grasp` (back to `detect` when the fingertips
 //! sense nothing) → `control` (the in-hand controller, §III-D) → `classification` (back to
-//! `initial` on two screws or a plane) → `sort`. It drives only `pinch-core`'s device traits, so
+//! `initial` on two screws or a plane; beyond the paper, two objects go to `singulate` first,
+//! [`singulation`]) → `sort`. It drives only `pinch-core`'s device traits, so
 //! the same machine runs the simulated cell and the real one. Every attempt leaves an
 //! [`AttemptRecord`] in a JSON Lines file ([`record`]).
 
@@ -12,6 +13,7 @@ pub mod harvest;
 pub mod machine;
 pub mod record;
 pub mod report;
+pub mod singulation;
 mod state;
 pub mod stats;
 
@@ -23,4 +25,5 @@ pub use machine::{
 pub use pinch_core::GroundTruth;
 pub use record::{AttemptRecord, RecordError, RecordWriter, RunHeader, StateVisit, read_records};
 pub use report::{RunReport, SettingScore};
+pub use singulation::Singulation;
 pub use state::{Outcome, State};

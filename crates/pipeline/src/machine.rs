@@ -8,6 +8,7 @@
 
 use crate::classifier::{ObjectClassifier, Prediction, TactileView};
 use crate::record::{AttemptRecord, StateVisit};
+use crate::singulation::Singulation;
 use crate::{Outcome, State};
 use nalgebra::Isometry3;
 use pinch_control::ClosingOutcome;
@@ -74,6 +75,10 @@ pub struct PipelineConfig {
     pub max_detect_frames: usize,
     /// Labels that send the machine back to `initial` (21: two screws, 22: plane/nothing).
     pub reject_labels: Vec<u8>,
+    /// When a classification in `reject_labels` first loosens the hold and closes it again to
+    /// keep one of several held objects ([`crate::singulation`]). [`Singulation::off`]: the
+    /// paper's release.
+    pub singulation: Singulation,
     /// Use both fingertips' sensors (pinch's extension, the paper's future work): act on the
     /// classification from both (late fusion) instead of the right one only, sense the grasp
     /// from either, and let the left fingertip lead in-hand control while the right one sees no
@@ -177,6 +182,7 @@ struct Scratch {
     control_steps: Option<usize>,
     left_led_control_steps: usize,
     pinch_extent_m: Option<f64>,
+    singulations: usize,
     outcome: Option<Outcome>,
 }
 
@@ -241,6 +247,7 @@ impl Pipeline {
                     control_steps: scratch.control_steps,
                     left_led_control_steps: scratch.left_led_control_steps,
                     pinch_extent_m: scratch.pinch_extent_m,
+                    singulations: scratch.singulations,
                     outcome,
                     frames: scratch.frames,
                     backend: Default::default(),
@@ -259,6 +266,7 @@ impl Pipeline {
             State::Grasp => self.grasp(scratch),
             State::Control => self.control(scratch),
             State::Classification => self.classification(scratch),
+            State::Singulate => self.singulate(scratch),
             State::Sort => self.sort(scratch),
             State::SafeStop => go(State::SafeStop, "safe stop requested"),
         }
@@ -367,12 +375,12 @@ impl Pipeline {
         self.cell.clock.wait(self.config.grasp.hold_s).map_err(at)?;
         self.move_to_stage(&steps, ApproachStage::Lift, State::Grasp)?;
         self.cell.clock.wait(self.config.sense_wait_s).map_err(at)?;
-        let mut sensed = self.sense_any()?;
+        let mut sensed = self.sense_any(State::Grasp)?;
         let mut closed_at = closed.as_ref().map_or(String::new(), ClosingOutcome::describe);
         if let Some(regrip) = closing.zip(closed).and_then(|(c, stopped)| c.regrip(&stopped)).filter(|_| !sensed) {
             let again = self.close_until_sensed(&regrip)?;
             self.cell.clock.wait(self.config.sense_wait_s).map_err(at)?;
-            sensed = self.sense_any()?;
+            sensed = self.sense_any(State::Grasp)?;
             closed_at += &format!(", nothing sensed after the lift, closed again{}", again.describe());
         }
         scratch.grasp_sensed = Some(sensed);
@@ -401,13 +409,13 @@ impl Pipeline {
             }
         })?;
         self.cell.gripper.set_joint_targets(&q).map_err(device(State::Grasp))?;
-        self.wait_for_fingers(&q)
+        self.wait_for_fingers(&q, State::Grasp)
     }
 
     /// See [`FingerWait`].
-    fn wait_for_fingers(&mut self, targets: &GripperJoints) -> Result<(), PipelineError> {
+    fn wait_for_fingers(&mut self, targets: &GripperJoints, state: State) -> Result<(), PipelineError> {
         let wait = self.config.finger_wait;
-        let at = device(State::Grasp);
+        let at = device(state);
         for _ in 0..wait.polls() {
             if wait.reached(&self.cell.gripper.joint_state().map_err(at)?, targets) {
                 return Ok(());
@@ -440,9 +448,9 @@ impl Pipeline {
 
     /// Grasp outcome by sensing (paper §IV-B): does perception find a cluster on either
     /// fingertip (the right one only in single-sensor mode)?
-    fn sense_any(&mut self) -> Result<bool, PipelineError> {
-        let right = !self.sense(Side::Right, State::Grasp)?.1.clusters.is_empty();
-        let left = self.config.use_both_sensors && !self.sense(Side::Left, State::Grasp)?.1.clusters.is_empty();
+    fn sense_any(&mut self, state: State) -> Result<bool, PipelineError> {
+        let right = !self.sense(Side::Right, state)?.1.clusters.is_empty();
+        let left = self.config.use_both_sensors && !self.sense(Side::Left, state)?.1.clusters.is_empty();
         Ok(right || left)
     }
 
@@ -468,11 +476,7 @@ impl Pipeline {
         let at = device(State::Control);
         let (mut steps, mut missed) = (0, 0);
         loop {
-            let state = self.cell.gripper.joint_state().map_err(at)?;
-            let q = state.gripper_positions().ok_or_else(|| PipelineError::Algorithm {
-                state: State::Control,
-                detail: format!("the gripper reported {} joints, expected 8", state.positions_rad.len()),
-            })?;
+            let q = self.gripper_joints(State::Control)?;
             let (sensing, measurement) = self.contact_measurement()?;
             missed = if measurement.is_some() { 0 } else { missed + 1 };
             if measurement.is_none() && missed < self.config.control_lost_frames {
@@ -563,12 +567,56 @@ impl Pipeline {
         scratch.prediction_both = Some(both);
         scratch.prediction = Some(prediction);
         if self.config.reject_labels.contains(&prediction.label) {
+            if self.config.singulation.applies(prediction.label, scratch.singulations) {
+                return go(State::Singulate, format!("label {}: loosening to let all but one fall", prediction.label));
+            }
             let open = self.config.open_posture;
             self.cell.gripper.set_joint_targets(&open).map_err(device(State::Classification))?;
             scratch.outcome = Some(Outcome::Rejected { label: prediction.label });
             return go(State::Initial, format!("label {} (two objects or a plane): released", prediction.label));
         }
         go(State::Sort, format!("label {} ({:.0} %)", prediction.label, 100.0 * prediction.confidence))
+    }
+
+    /// See [`crate::singulation`]: widens the hold by `open_by_m` without rolling the
+    /// fingertips ([`GripperModel::widened`]), waits for the loose objects to fall, returns to
+    /// the hold, and goes back to in-hand control when the fingertips still sense something;
+    /// else the grasp is released as classified.
+    ///
+    /// [`GripperModel::widened`]: pinch_kinematics::GripperModel::widened
+    fn singulate(&mut self, scratch: &mut Scratch) -> Result<Step, PipelineError> {
+        let at = device(State::Singulate);
+        scratch.singulations += 1;
+        let hold = self.gripper_joints(State::Singulate)?;
+        let open_by_m = self.config.singulation.open_by_m;
+        let wide = self.algorithms.controller.gripper().widened(&hold, open_by_m).map_err(|e| {
+            PipelineError::Algorithm { state: State::Singulate, detail: format!("widening the hold: {e}") }
+        })?;
+        for (posture, wait_s) in [(&wide, self.config.singulation.settle_s), (&hold, self.config.sense_wait_s)] {
+            self.cell.gripper.set_joint_targets(posture).map_err(at)?;
+            self.wait_for_fingers(posture, State::Singulate)?;
+            self.cell.clock.wait(wait_s).map_err(at)?;
+        }
+        let sensed = self.sense_any(State::Singulate)?;
+        self.record_ground_truth(scratch);
+        let widened = format!("widened the hold by {:.1} mm and closed it again", open_by_m * 1e3);
+        if sensed {
+            return go(State::Control, widened);
+        }
+        let label = scratch.prediction.map_or(0, |p| p.label);
+        let open = self.config.open_posture;
+        self.cell.gripper.set_joint_targets(&open).map_err(at)?;
+        scratch.outcome = Some(Outcome::Rejected { label });
+        go(State::Initial, format!("{widened}: nothing is held, released as label {label}"))
+    }
+
+    /// The gripper's eight measured joint angles.
+    fn gripper_joints(&mut self, state: State) -> Result<GripperJoints, PipelineError> {
+        let joints = self.cell.gripper.joint_state().map_err(device(state))?;
+        joints.gripper_positions().ok_or_else(|| PipelineError::Algorithm {
+            state,
+            detail: format!("the gripper reports {} joints, not 8", joints.positions_rad.len()),
+        })
     }
 
     /// The held object's extent between the fingertips ([`pinch_extent_m`]) as the gripper
@@ -579,22 +627,20 @@ impl Pipeline {
         if dents.iter().all(Option::is_none) {
             return Ok(None);
         }
-        let failed = |detail: String| PipelineError::Algorithm { state: State::Classification, detail };
-        let joints = self.cell.gripper.joint_state().map_err(device(State::Classification))?;
-        let q = joints
-            .gripper_positions()
-            .ok_or_else(|| failed(format!("the gripper reports {} joints, not 8", joints.positions_rad.len())))?;
+        let q = self.gripper_joints(State::Classification)?;
         let gel_radius_m = self.algorithms.perceiver.calibration().radius_m();
         let dents_m = dents.map(|d| d.unwrap_or(0.0));
-        pinch_extent_m(self.algorithms.controller.gripper(), &q, gel_radius_m, dents_m)
-            .map(Some)
-            .map_err(|e| failed(format!("pinch extent: {e}")))
+        pinch_extent_m(self.algorithms.controller.gripper(), &q, gel_radius_m, dents_m).map(Some).map_err(|e| {
+            PipelineError::Algorithm { state: State::Classification, detail: format!("pinch extent: {e}") }
+        })
     }
 
     fn save_frames(&self, scratch: &mut Scratch, frames: &[(&str, &TactileFrame)]) -> Result<(), PipelineError> {
         let Some(sink) = self.frames.as_ref().filter(|s| scratch.attempt < s.attempts) else { return Ok(()) };
         let failed = |e: String| PipelineError::Algorithm { state: State::Classification, detail: e };
         std::fs::create_dir_all(&sink.dir).map_err(|e| failed(format!("{}: {e}", sink.dir.display())))?;
+        // A classification after a singulation rewrites the same files: list them once.
+        scratch.frames.clear();
         for (side, frame) in frames {
             let stem = format!("attempt{:04}_{side}", scratch.attempt);
             let rgb = sink.dir.join(format!("{stem}_rgb.png"));

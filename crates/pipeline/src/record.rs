@@ -50,6 +50,11 @@ pub struct AttemptRecord {
     /// this field.
     #[serde(default)]
     pub pinch_extent_m: Option<f64>,
+    /// How many times the hold was loosened and closed again to keep one of several held objects
+    /// (the `singulate` state; 0 in records written before it). The predictions and the ground
+    /// truth above are those of the last classification.
+    #[serde(default)]
+    pub singulations: usize,
     pub outcome: Outcome,
     /// Frames saved during the attempt.
     pub frames: Vec<PathBuf>,
@@ -205,6 +210,7 @@ mod tests {
             control_steps: Some(7),
             left_led_control_steps: 0,
             pinch_extent_m: None,
+            singulations: 0,
             outcome: Outcome::Sorted { label: 3 },
             frames: vec![],
             backend: Default::default(),

@@ -128,6 +128,37 @@ fn held_extents(records: &[AttemptRecord]) -> Vec<HeldExtent> {
         .collect()
 }
 
+/// What the attempts that singulated ([`crate::singulation`]) came to, by their last
+/// classification.
+#[derive(Debug, Clone, PartialEq, Default, Serialize)]
+pub struct SingulationSummary {
+    /// Attempts that loosened the hold and closed it again at least once.
+    pub attempts: usize,
+    /// Of those, the ones whose ground truth held one object at the end.
+    pub one_object_after: usize,
+    /// Sorted into some bin, and into the object's own bin (the setting the machine acted on).
+    pub sorted: usize,
+    pub succeeded: usize,
+    /// Released after all: nothing held after closing again, or two objects named again.
+    pub released: usize,
+    pub lost_in_control: usize,
+}
+
+impl SingulationSummary {
+    fn of(records: &[AttemptRecord], reject: &[u8]) -> Self {
+        let mut s = Self::default();
+        for r in records.iter().filter(|r| r.singulations > 0) {
+            s.attempts += 1;
+            s.one_object_after += usize::from(holds_one_object(r));
+            s.sorted += usize::from(matches!(r.outcome, Outcome::Sorted { .. }));
+            s.succeeded += usize::from(succeeded(r, reject, |r| r.prediction));
+            s.released += usize::from(matches!(r.outcome, Outcome::Rejected { .. }));
+            s.lost_in_control += usize::from(r.outcome == Outcome::LostInControl);
+        }
+        s
+    }
+}
+
 /// The summary of a run's records.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct RunReport {
@@ -151,6 +182,7 @@ pub struct RunReport {
     pub state_times: Vec<StateTime>,
     /// How the single objects were held, per label.
     pub held_extents: Vec<HeldExtent>,
+    pub singulation: SingulationSummary,
     pub wall_s: f64,
     pub mean_attempt_wall_s: f64,
 }
@@ -267,6 +299,7 @@ impl RunReport {
             acted_on_both,
             state_times,
             held_extents: held_extents(records),
+            singulation: SingulationSummary::of(records, reject),
             wall_s,
             mean_attempt_wall_s: wall_s / records.len().max(1) as f64,
         }
@@ -429,6 +462,7 @@ pub fn markdown(report: &RunReport, title_line: &str, figures: &ReportFigures) -
     }
     let _ = writeln!(md, "\nWhole run: {:.1} s, {:.2} s per attempt.\n", report.wall_s, report.mean_attempt_wall_s);
     held_extents_section(&mut md, &report.held_extents);
+    singulation_section(&mut md, &report.singulation);
     if !figures.frames.is_empty() {
         let _ = writeln!(md, "## Sample tactile frames (at classification)\n");
         for (caption, path) in &figures.frames {
@@ -453,6 +487,25 @@ fn held_extents_section(md: &mut String, extents: &[HeldExtent]) {
             writeln!(md, "| {} | {} | {:.1} | {:.1} | {:.1} |", e.label, e.attempts, e.min_mm, e.median_mm, e.max_mm);
     }
     let _ = writeln!(md);
+}
+
+/// The report's paragraph on [`SingulationSummary`]; nothing when no attempt singulated.
+fn singulation_section(md: &mut String, s: &SingulationSummary) {
+    if s.attempts == 0 {
+        return;
+    }
+    let _ = writeln!(
+        md,
+        "## Singulation (beyond the paper: two objects held)
+"
+    );
+    let _ = writeln!(
+        md,
+        "{} attempts named two objects and loosened the hold to let all but one fall, then classified again: \
+         {} held one object at the end (ground truth), {} were sorted ({} into their own bin), {} released \
+         after all and {} lost in control. The tables above count each by its last classification.\n",
+        s.attempts, s.one_object_after, s.sorted, s.succeeded, s.released, s.lost_in_control
+    );
 }
 
 /// Writes the confusion PNGs beside `report.md` in `dir`, and the report itself (atomically).
@@ -496,10 +549,43 @@ mod tests {
             control_steps: None,
             left_led_control_steps: 0,
             pinch_extent_m: None,
+            singulations: 0,
             outcome,
             frames: vec![],
             backend: Default::default(),
         }
+    }
+
+    #[test]
+    fn singulated_attempts_are_summarised_by_their_last_classification() {
+        let singulated = |truth: &[u8], label: Option<u8>, outcome: Outcome| AttemptRecord {
+            singulations: 1,
+            ..record(truth, label, label, outcome)
+        };
+        let records = vec![
+            singulated(&[8], Some(8), Outcome::Sorted { label: 8 }),
+            singulated(&[3], Some(8), Outcome::Sorted { label: 8 }),
+            singulated(&[], Some(21), Outcome::Rejected { label: 21 }),
+            singulated(&[6, 8], Some(21), Outcome::Rejected { label: 21 }),
+            record(&[3, 6], Some(21), Some(21), Outcome::Rejected { label: 21 }),
+        ];
+        let report = RunReport::new(&records, &[21, 22], true);
+        let expected = SingulationSummary {
+            attempts: 4,
+            one_object_after: 2,
+            sorted: 2,
+            succeeded: 1,
+            released: 2,
+            lost_in_control: 0,
+        };
+        assert_eq!(report.singulation, expected);
+        let md = markdown(&report, "test", &ReportFigures::default());
+        assert!(
+            md.contains("4 attempts named two objects") && md.contains("2 were sorted (1 into their own bin)"),
+            "{md}"
+        );
+        let none = RunReport::new(&records[4..], &[21, 22], true);
+        assert!(!markdown(&none, "test", &ReportFigures::default()).contains("Singulation"));
     }
 
     #[test]

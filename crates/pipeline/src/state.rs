@@ -2,7 +2,8 @@
 
 use serde::{Deserialize, Serialize};
 
-/// The paper's states, plus `Sort` (drop the object in its class's bin) and `SafeStop`.
+/// The paper's states, plus `Sort` (drop the object in its class's bin), `Singulate` (let all
+/// but one of several held objects fall, [`crate::singulation`]) and `SafeStop`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum State {
@@ -12,6 +13,7 @@ pub enum State {
     Grasp,
     Control,
     Classification,
+    Singulate,
     Sort,
     SafeStop,
 }
@@ -22,7 +24,8 @@ impl State {
     /// initial → detect; detect → detect (inadequate frame) | ready_for_grasp;
     /// ready_for_grasp → grasp; grasp → control | detect (nothing sensed);
     /// control → classification | initial (object lost); classification → sort | initial
-    /// (two screws or a plane); sort → initial.
+    /// (two screws or a plane); sort → initial. Beyond the paper: classification → singulate
+    /// (two objects held); singulate → control (one is held again) | initial (none is).
     pub fn may_go_to(self, next: State) -> bool {
         use State::*;
         matches!(
@@ -39,6 +42,9 @@ impl State {
                 | (Classification, Sort)
                 | (Classification, Initial)
                 | (Sort, Initial)
+                | (Classification, Singulate)
+                | (Singulate, Control)
+                | (Singulate, Initial)
         )
     }
 }
@@ -51,7 +57,8 @@ pub enum Outcome {
     Sorted { label: u8 },
     /// The fingertips sensed nothing after the lift.
     GraspFailed,
-    /// The classifier saw two objects (21) or a plane / nothing (22): back to `initial`.
+    /// The classifier saw two objects (21) or a plane / nothing (22): back to `initial` (also
+    /// when a singulation left nothing held, or two objects still).
     Rejected { label: u8 },
     /// The object left the fingertips during in-hand control.
     LostInControl,

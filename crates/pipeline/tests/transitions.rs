@@ -236,6 +236,8 @@ fn pipeline(script: Script, log: &Log) -> Pipeline {
         control_lost_frames: 1,
         max_detect_frames: 4,
         reject_labels: vec![21, 22],
+        // The paper's release; the singulation tests turn it on.
+        singulation: Singulation::off(),
         use_both_sensors: false,
         bins: BinLayout { bins: vec![(5, bin)], default_bin: Pose::translation(0.4, -0.2, 0.3) },
     };
@@ -658,4 +660,70 @@ fn a_contact_at_the_edge_of_the_view_ends_the_rolling_and_goes_to_classification
     let control = record.states.iter().find(|v| v.state == State::Control).unwrap();
     assert!(control.exit_reason.contains("edge of the sensor's view"), "{}", control.exit_reason);
     assert_eq!(record.control_steps, Some(1), "the first frame rolls, the second is at the edge");
+}
+
+/// One attempt with the default tactile closing and `singulation`, asserted legal, and the
+/// devices' log.
+fn run_singulation_logged(right: Vec<Touch>, labels: Vec<u8>, singulation: Singulation) -> (AttemptRecord, Log) {
+    let log = Log::default();
+    let mut p = pipeline(Script { camera: vec![true], right, labels, ..Script::default() }, &log);
+    p.config.tactile_closing = Some(TactileClosing::default());
+    p.config.singulation = singulation;
+    let (record, next) = p.run_attempt(0, Start::Initial);
+    assert_legal(&record);
+    assert_eq!(next, Start::Initial);
+    (record, log)
+}
+
+fn run_singulation(right: Vec<Touch>, labels: Vec<u8>, singulation: Singulation) -> AttemptRecord {
+    run_singulation_logged(right, labels, singulation).0
+}
+
+fn visit(record: &AttemptRecord, state: State) -> &pinch_pipeline::StateVisit {
+    record.states.iter().find(|v| v.state == state).unwrap_or_else(|| panic!("no {state:?} in {record:?}"))
+}
+
+#[test]
+fn two_objects_are_loosened_on_and_classified_again_before_the_sorting() {
+    use State::*;
+    let (record, log) = run_singulation_logged(vec![CENTRED], vec![21, 5], Singulation::default());
+    assert_eq!(
+        states(&record),
+        vec![Initial, Detect, ReadyForGrasp, Grasp, Control, Classification, Singulate, Control, Classification, Sort]
+    );
+    assert_eq!((record.outcome.clone(), record.singulations), (Outcome::Sorted { label: 5 }, 1));
+    assert_eq!(record.prediction.map(|p| p.label), Some(5), "the record holds the last classification");
+    let singulate = visit(&record, Singulate);
+    assert_eq!(singulate.exit_reason, "widened the hold by 5.0 mm and closed it again");
+    let model = GripperModel::pinch().unwrap();
+    let hold = model.facing_posture(0.040).unwrap();
+    let wide = model.widened(&hold, 0.005).unwrap();
+    let entries = log.lock().unwrap().clone();
+    // A facing posture widened is the facing posture 5 mm wider (the open posture, here too).
+    let widened = format!("gripper targets q2={:.6}", wide[1]);
+    assert!(
+        entries.windows(2).any(|w| w[0] == widened && w[1] == target_entry(0.040)),
+        "widened, then back to the hold the closing left at 40 mm: {entries:?}"
+    );
+
+    let twice = run_singulation(vec![CENTRED], vec![21, 21], Singulation::default());
+    assert_eq!(states(&twice)[6..], [Singulate, Control, Classification]);
+    assert_eq!((twice.outcome, twice.singulations), (Outcome::Rejected { label: 21 }, 1), "one try, then released");
+
+    let off = run_singulation(vec![CENTRED], vec![21], Singulation::off());
+    assert_eq!((states(&off).last(), off.singulations), (Some(&Classification), 0), "the paper's release");
+    let plane = run_singulation(vec![CENTRED], vec![22], Singulation::default());
+    assert_eq!(plane.outcome, Outcome::Rejected { label: 22 }, "a plane is not singulated");
+}
+
+#[test]
+fn a_singulation_that_leaves_nothing_held_releases_the_grasp() {
+    // Right-sensor frames: the closing's pinch, after the lift, control, classification; then
+    // the sensing after the loosening finds nothing.
+    let right = vec![CENTRED, CENTRED, CENTRED, CENTRED, Touch::Nothing];
+    let record = run_singulation(right, vec![21], Singulation::default());
+    assert_eq!(states(&record).last(), Some(&State::Singulate));
+    assert_eq!((record.outcome.clone(), record.singulations), (Outcome::Rejected { label: 21 }, 1));
+    let singulate = visit(&record, State::Singulate);
+    assert!(singulate.exit_reason.ends_with("nothing is held, released as label 21"), "{}", singulate.exit_reason);
 }

@@ -15,7 +15,7 @@ use pinch_classify::{Classifier, ModelFiles};
 use pinch_control::{GraspConfig, InHandConfig, InHandController};
 use pinch_pipeline::{
     Algorithms, AttemptRecord, BinLayout, FingerWait, FrameSink, Outcome, Pipeline, PipelineConfig, RecordWriter,
-    RunHeader, RunReport, Start, TactileClosing, report,
+    RunHeader, RunReport, Singulation, Start, TactileClosing, report,
 };
 use pinch_sim::world::{PileSpec, SimCell, SimWorld, WorldConfig};
 use pinch_tactile::sensor::Calibration;
@@ -53,6 +53,11 @@ pub struct Args {
     /// closing's start) senses.
     #[arg(long)]
     position_closing: bool,
+    /// Release every grasp the classifier names as two objects, as the paper does, instead of
+    /// loosening the hold to let all but one fall and classifying again (the `[singulation]`
+    /// section of `--config`).
+    #[arg(long)]
+    no_singulation: bool,
     /// Continue the records in --out (same seed, pile, model and sensor setting).
     #[arg(long)]
     resume: bool,
@@ -63,7 +68,7 @@ pub struct Args {
     #[arg(long)]
     json: bool,
     /// TOML file overriding the cell's parameters: sections `world`, `grasp`, `closing`,
-    /// `perception`, `inhand`, and the keys `contact_stop_force_n`, `sense_wait_s` and
+    /// `perception`, `inhand`, `singulation`, and the keys `contact_stop_force_n`, `sense_wait_s` and
     /// `control_lost_frames`; anything left out keeps its default (see [`DemoConfig`]).
     #[arg(long)]
     config: Option<PathBuf>,
@@ -83,6 +88,8 @@ pub struct DemoConfig {
     pub closing: TactileClosing,
     pub perception: PerceptionConfig,
     pub inhand: InHandConfig,
+    /// Opening and closing again on a grasp of two objects (`tries = 0`: release it).
+    pub singulation: Singulation,
     /// The arm's contact reflex on the descent into the pile, newtons.
     pub contact_stop_force_n: f64,
     /// Settling time after the lift before the fingertips are read, seconds.
@@ -107,6 +114,7 @@ impl Default for DemoConfig {
             closing: TactileClosing::default(),
             perception: PerceptionConfig::default(),
             inhand: InHandConfig { target_deformation_m: DEMO_HOLD_DEFORMATION_M, ..InHandConfig::default() },
+            singulation: Singulation::default(),
             contact_stop_force_n: 8.0,
             sense_wait_s: 0.3,
             control_lost_frames: 1,
@@ -145,6 +153,7 @@ impl DemoConfig {
         self.closing.validate().map_err(|e| format!("closing: {e}"))?;
         self.perception.validate().map_err(|e| format!("perception: {e}"))?;
         self.inhand.validate().map_err(|e| format!("inhand: {e}"))?;
+        self.singulation.validate().map_err(|e| format!("singulation: {e}"))?;
         if !(self.contact_stop_force_n.is_finite() && self.contact_stop_force_n > 0.0) {
             return Err(format!(
                 "`contact_stop_force_n` must be a positive force in newtons, got {}",
@@ -220,6 +229,11 @@ fn closing_name(closing: Option<&TactileClosing>) -> String {
     format!("tactile{cone}{both}{start}-squeeze{:.1}mm{regrip}", closing.squeeze_m * 1e3)
 }
 
+/// The singulation of the run: off with `--no-singulation`.
+fn singulation(args: &Args, config: &DemoConfig) -> Singulation {
+    if args.no_singulation { Singulation::off() } else { config.singulation.clone() }
+}
+
 fn pipeline_config(world: &SimWorld, args: &Args, config: &DemoConfig) -> anyhow::Result<PipelineConfig> {
     let model = world.gripper().model();
     Ok(PipelineConfig {
@@ -235,6 +249,7 @@ fn pipeline_config(world: &SimWorld, args: &Args, config: &DemoConfig) -> anyhow
         control_lost_frames: config.control_lost_frames,
         max_detect_frames: 5,
         reject_labels: REJECT_LABELS.to_vec(),
+        singulation: singulation(args, config),
         use_both_sensors: !args.one_sensor,
         bins: bins(world),
     })
@@ -289,10 +304,11 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     check_writable(&args.out)?;
     let sensors = if args.one_sensor { "right" } else { "both" };
     let mut configuration = format!(
-        "sim seed={} pile={pile} model-weights-fnv1a={} act-on={sensors} closing={}",
+        "sim seed={} pile={pile} model-weights-fnv1a={} act-on={sensors} closing={} singulation={}",
         args.seed,
         classifier.meta().weights_fnv1a,
-        closing_name(closing(&args, &config).as_ref())
+        closing_name(closing(&args, &config).as_ref()),
+        singulation(&args, &config).describe()
     );
     // Runs before the half-turn mean scored single crops and name nothing, so they resume only
     // with `--no-half-turn-average`.

@@ -39,15 +39,18 @@ fn assert_follows_the_paper(record: &AttemptRecord) {
         assert!(pair[0].state.may_go_to(pair[1].state), "attempt {}: {:?}", record.attempt, record.states);
     }
     let last = record.states.last().unwrap().state;
-    let expected_last = match record.outcome {
-        Outcome::Sorted { .. } => State::Sort,
-        Outcome::GraspFailed => State::Grasp,
-        Outcome::Rejected { .. } => State::Classification,
-        Outcome::LostInControl => State::Control,
-        Outcome::ControlDidNotConverge => State::Classification,
-        Outcome::SafeStop { .. } => State::SafeStop,
+    let expected_last: &[State] = match record.outcome {
+        Outcome::Sorted { .. } => &[State::Sort],
+        Outcome::GraspFailed => &[State::Grasp],
+        // Released as classified, or after a singulation that left nothing held.
+        Outcome::Rejected { .. } => &[State::Classification, State::Singulate],
+        Outcome::LostInControl => &[State::Control],
+        Outcome::ControlDidNotConverge => &[State::Classification],
+        Outcome::SafeStop { .. } => &[State::SafeStop],
     };
-    assert_eq!(last, expected_last, "attempt {} ends in the state of its outcome", record.attempt);
+    assert!(expected_last.contains(&last), "attempt {} ends in the state of its outcome: {last:?}", record.attempt);
+    let singulated = record.states.iter().filter(|v| v.state == State::Singulate).count();
+    assert!(singulated == record.singulations && singulated <= 1, "attempt {}: one try by default", record.attempt);
 }
 
 /// What the simulator did matches the record: a sorted attempt let exactly the held objects go
@@ -112,6 +115,9 @@ fn a_short_run_records_legal_attempts_that_match_the_simulator_and_resumes() {
     assert!(!tuned.status.success(), "other cell parameters do not resume these records");
     assert!(stderr(&tuned).contains("different configuration"), "{}", stderr(&tuned));
     assert_eq!(records(dir.path()).len(), 3);
+    let released = demo(dir.path(), &["--attempts", "4", "--seed", "2", "--resume", "--no-singulation"]);
+    assert!(!released.status.success(), "records that singulate do not resume without it");
+    assert!(stderr(&released).contains("different configuration"), "{}", stderr(&released));
 
     // The saved classification frames become an in-hand dataset labelled by the ground truth.
     let inhand = dir.path().join("inhand");
@@ -185,6 +191,7 @@ fn bad_input_is_refused_before_any_motion() {
         ("contact_stop_force_n = -1.0\n", "`contact_stop_force_n` must be a positive force"),
         ("[world.gel]\nfriction = -0.5\n", "friction"),
         ("[world]\nactive_margin_m = -0.01\n", "`active_margin_m` must be finite and ≥ 0, got -0.01"),
+        ("[singulation]\nopen_by_m = 0.5\n", "singulation: `open_by_m` must be a length in metres"),
     ];
     for (text, expected) in refused {
         let config = dir.path().join("cell.toml");
