@@ -365,8 +365,7 @@ pub fn pinch_extent_m(
     if let Some(v) = [gel_radius_m, dents_m[0], dents_m[1]].into_iter().find(|v| !v.is_finite()) {
         return Err(ControlError::NonFinite { what: "the gel radius or a dent", value: v });
     }
-    let tips = gripper.fk(q)?;
-    let separation_m = (tips.left.translation.vector - tips.right.translation.vector).norm();
+    let separation_m = gripper.fk(q)?.separation_m();
     Ok(separation_m - 2.0 * gel_radius_m + dents_m[0] + dents_m[1])
 }
 

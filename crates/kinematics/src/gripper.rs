@@ -59,6 +59,13 @@ pub struct FingertipPoses {
     pub left: Isometry3<f64>,
 }
 
+impl FingertipPoses {
+    /// The distance between the two fingertip (hemisphere) centres, metres.
+    pub fn separation_m(&self) -> f64 {
+        (self.right.translation.vector - self.left.translation.vector).norm()
+    }
+}
+
 /// The 8-DOF gripper model.
 #[derive(Debug, Clone)]
 pub struct GripperModel {
@@ -190,10 +197,7 @@ impl GripperModel {
             }
             out
         };
-        let separation = |q: &GripperJoints| -> Result<f64, KinematicsError> {
-            let tips = self.fk(q)?;
-            Ok((tips.right.translation.vector - tips.left.translation.vector).norm())
-        };
+        let separation = |q: &GripperJoints| self.fk(q).map(|tips| tips.separation_m());
         let target = separation(q)? + by_m;
         // The widest turn that keeps joints 2 and 3 of both fingers within their limits.
         let room = |side: Side| {
@@ -290,8 +294,8 @@ mod tests {
         }
         let wide = g.widened(&q, 0.005).unwrap();
         let (before, after) = (g.fk(&q).unwrap(), g.fk(&wide).unwrap());
-        let gap = |t: &FingertipPoses| (t.right.translation.vector - t.left.translation.vector).norm();
-        assert!((gap(&after) - gap(&before) - 0.005).abs() < 1e-9, "{} → {}", gap(&before), gap(&after));
+        let (gap_before, gap_after) = (before.separation_m(), after.separation_m());
+        assert!((gap_after - gap_before - 0.005).abs() < 1e-9, "{gap_before} → {gap_after}");
         for (a, b) in [(before.right, after.right), (before.left, after.left)] {
             assert!(a.rotation.angle_to(&b.rotation) < 1e-9, "the fingertips keep their orientation");
         }
