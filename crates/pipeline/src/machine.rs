@@ -388,9 +388,7 @@ impl Pipeline {
         if sensed {
             go(State::Control, format!("the fingertips sense an object{closed_at}"))
         } else {
-            let open = self.config.open_posture;
-            self.cell.gripper.set_joint_targets(&open).map_err(at)?;
-            scratch.outcome = Some(Outcome::GraspFailed);
+            self.open_and_end(scratch, Outcome::GraspFailed, State::Grasp)?;
             go(State::Detect, format!("the fingertips sense nothing after the lift{closed_at}"))
         }
     }
@@ -517,9 +515,7 @@ impl Pipeline {
                 Err(ControlError::ObjectLost) => {
                     scratch.control_steps = Some(steps);
                     self.record_ground_truth(scratch);
-                    let open = self.config.open_posture;
-                    self.cell.gripper.set_joint_targets(&open).map_err(at)?;
-                    scratch.outcome = Some(Outcome::LostInControl);
+                    self.open_and_end(scratch, Outcome::LostInControl, State::Control)?;
                     return go(State::Initial, "the object was lost during in-hand control");
                 }
                 Err(e) => return Err(PipelineError::Algorithm { state: State::Control, detail: e.to_string() }),
@@ -570,9 +566,7 @@ impl Pipeline {
             if self.config.singulation.applies(prediction.label, scratch.singulations) {
                 return go(State::Singulate, format!("label {}: loosening to let all but one fall", prediction.label));
             }
-            let open = self.config.open_posture;
-            self.cell.gripper.set_joint_targets(&open).map_err(device(State::Classification))?;
-            scratch.outcome = Some(Outcome::Rejected { label: prediction.label });
+            self.open_and_end(scratch, Outcome::Rejected { label: prediction.label }, State::Classification)?;
             return go(State::Initial, format!("label {} (two objects or a plane): released", prediction.label));
         }
         go(State::Sort, format!("label {} ({:.0} %)", prediction.label, 100.0 * prediction.confidence))
@@ -604,10 +598,17 @@ impl Pipeline {
             return go(State::Control, widened);
         }
         let label = scratch.prediction.map_or(0, |p| p.label);
-        let open = self.config.open_posture;
-        self.cell.gripper.set_joint_targets(&open).map_err(at)?;
-        scratch.outcome = Some(Outcome::Rejected { label });
+        self.open_and_end(scratch, Outcome::Rejected { label }, State::Singulate)?;
         go(State::Initial, format!("{widened}: nothing is held, released as label {label}"))
+    }
+
+    /// Opens the fingers over where they stand (what they hold falls back into the bowl) and
+    /// ends the attempt with `outcome`.
+    fn open_and_end(&mut self, scratch: &mut Scratch, outcome: Outcome, state: State) -> Result<(), PipelineError> {
+        let open = self.config.open_posture;
+        self.cell.gripper.set_joint_targets(&open).map_err(device(state))?;
+        scratch.outcome = Some(outcome);
+        Ok(())
     }
 
     /// The gripper's eight measured joint angles.

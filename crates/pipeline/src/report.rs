@@ -494,11 +494,7 @@ fn singulation_section(md: &mut String, s: &SingulationSummary) {
     if s.attempts == 0 {
         return;
     }
-    let _ = writeln!(
-        md,
-        "## Singulation (beyond the paper: two objects held)
-"
-    );
+    let _ = writeln!(md, "## Singulation (beyond the paper: two objects held)\n");
     let _ = writeln!(
         md,
         "{} attempts named two objects and loosened the hold to let all but one fall, then classified again: \
