@@ -143,21 +143,21 @@ fn differing_fields(a: &TrainConfig, b: &TrainConfig) -> Vec<String> {
         .collect()
 }
 
-/// The model a fine-tuning run starts from, checked against the config's input.
+/// The model a fine-tuning run starts from, checked against the config's input. The crop may
+/// cover more or less of the sensor image than the model's did (`crop_px`): the input keeps its
+/// shape, only the objects' scale in it changes, and the fine-tune learns the new scale.
 fn initial_model(path: &Path, config: &TrainConfig, device: &Device) -> Result<(ClassifierNet, ModelMeta), TrainError> {
     let files = ModelFiles::new(path);
     let (net, meta) = load_model(&files, device)?;
     let expected = [CHANNELS, config.output_px, config.output_px];
-    if meta.input_shape != expected || meta.crop != config.crop() || meta.net != NetConfig::default() {
+    if meta.input_shape != expected || meta.net != NetConfig::default() {
         return Err(TrainError::Config(ConfigError::Invalid {
             origin: files.meta().display().to_string(),
             field: "init_model",
             problem: format!(
-                "takes input {:?} from {:?} crops with {} classes; the config needs {expected:?} from {:?} with {}",
+                "takes input {:?} with {} classes; the config needs {expected:?} with {}",
                 meta.input_shape,
-                meta.crop,
                 meta.net.num_classes,
-                config.crop(),
                 NetConfig::default().num_classes
             ),
         }));

@@ -172,6 +172,12 @@ fn fine_tuning_starts_from_the_given_model() {
         "{tuned_first} vs fresh {fresh_first}, trained {trained_last}"
     );
     assert_eq!(read_meta(&files).unwrap().stats, read_meta(&t.files).unwrap().stats);
+    // A crop over more of the sensor image keeps the input's shape: the fine-tune starts from
+    // the model and records the new crop.
+    let wider = TrainConfig { crop_px: 1.6 * config.crop_px, ..config.clone() };
+    let rescaled = ModelFiles::new(dir.path().join("wider.safetensors"));
+    train(dataset(), &rescaled, &wider, false, |_| {}).unwrap();
+    assert_eq!(read_meta(&rescaled).unwrap().crop, wider.crop());
     // A model of another input size cannot be the start.
     let other = TrainConfig { output_px: 64, ..config };
     let elsewhere = ModelFiles::new(dir.path().join("other.safetensors"));
