@@ -56,7 +56,8 @@ pub struct TrainConfig {
     #[serde(default)]
     pub torchvision_weights: Option<std::path::PathBuf>,
     /// Fine-tune: start from this pinch model (its weights and channel statistics) instead of
-    /// a fresh network. Its input shape and crop must equal this config's.
+    /// a fresh network. Its input shape must equal this config's; its crop may differ
+    /// (`crop_px`: the fine-tune learns the new scale).
     #[serde(default)]
     pub init_model: Option<std::path::PathBuf>,
     /// Seed of the split, initialisation order, shuffling and augmentation.
