@@ -37,6 +37,9 @@ pub struct TrainConfig {
     pub crop_px: f64,
     /// Side of the network input, pixels. Paper: 300.
     pub output_px: usize,
+    /// How the crop reads the sensor image onto the input grid (`point` when left out).
+    #[serde(default)]
+    pub crop_sampling: crate::CropSampling,
     pub epochs: usize,
     pub batch_size: usize,
     pub learning_rate: f64,
@@ -89,6 +92,7 @@ impl TrainConfig {
             name: "paper".into(),
             crop_px: 300.0,
             output_px: 300,
+            crop_sampling: crate::CropSampling::Point,
             epochs: 400,
             batch_size: 8,
             learning_rate: 2e-5,
@@ -177,7 +181,7 @@ impl TrainConfig {
     }
 
     pub fn crop(&self) -> crate::CropConfig {
-        crate::CropConfig { crop_px: self.crop_px, output_px: self.output_px }
+        crate::CropConfig { crop_px: self.crop_px, output_px: self.output_px, sampling: self.crop_sampling }
     }
 }
 

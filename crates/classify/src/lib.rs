@@ -28,6 +28,6 @@ pub use config::TrainConfig;
 pub use infer::{Classifier, ObjectPrediction, SHIPPED_MODEL_HOLD_DEFORMATION_M};
 pub use model::{ClassifierNet, NUM_CLASSES, NetConfig};
 pub use preprocess::{
-    CHANNELS, ChannelStats, ClusterInput, CropConfig, PreprocessError, crop_centre, crop_cluster, crop_clusters,
-    half_turn,
+    CHANNELS, ChannelStats, ClusterInput, CropConfig, CropSampling, PreprocessError, crop_centre, crop_cluster,
+    crop_clusters, half_turn,
 };

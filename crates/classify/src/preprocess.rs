@@ -5,7 +5,8 @@
 //! The crop is sampled (bilinearly) from a `crop_px`-wide square around the cluster's image
 //! centre, turned so that the cluster's major axis lies along the crop's x axis, onto an
 //! `output_px` grid: `output_px = crop_px = 300` is the paper's input; a smaller `output_px`
-//! covers the same region at lower resolution, for training on a CPU. Channels, in order:
+//! covers the same region at lower resolution, for training on a CPU, one sample per output
+//! pixel or the mean over its footprint ([`CropSampling`]). Channels, in order:
 //! R, G, B (0–1), deformation δ = r₀ − r in millimetres (the depth channel, sensor-independent),
 //! and the label mask (1 on this cluster's pixels, 0 elsewhere). Pixels outside the image are 0.
 
@@ -31,11 +32,39 @@ pub struct CropConfig {
     pub crop_px: f64,
     /// Side of the output grid, pixels. Paper: 300.
     pub output_px: usize,
+    /// How each output pixel reads the sensor image (models stored before it have `point`).
+    #[serde(default)]
+    pub sampling: CropSampling,
 }
 
 impl Default for CropConfig {
     fn default() -> Self {
-        Self { crop_px: 300.0, output_px: 300 }
+        Self { crop_px: 300.0, output_px: 300, sampling: CropSampling::Point }
+    }
+}
+
+/// How an output pixel is sampled from the sensor image.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum CropSampling {
+    /// One bilinear sample at the output pixel's centre. Below `crop_px / output_px` = 1 it is
+    /// the paper's resampling; above it (the `cpu` config's 300 px onto 96), detail finer than
+    /// an output pixel, such as the sensor's noise and thread crests, aliases.
+    #[default]
+    Point,
+    /// The mean of ⌈crop_px / output_px⌉² bilinear samples spread evenly over the output
+    /// pixel's footprint (a box filter), so that such detail averages out instead.
+    Area,
+}
+
+impl CropSampling {
+    /// Where an output pixel's samples lie along each axis, in output pixels from its centre.
+    fn offsets(self, sensor_px_per_output_px: f64) -> Vec<f64> {
+        let per_side = match self {
+            CropSampling::Point => 1,
+            CropSampling::Area => sensor_px_per_output_px.ceil().max(1.0) as usize,
+        };
+        (0..per_side).map(|k| (k as f64 + 0.5) / per_side as f64 - 0.5).collect()
     }
 }
 
@@ -173,21 +202,26 @@ fn crop_at(
     let scale = config.crop_px / n as f64;
     let (sin, cos) = angle_rad.sin_cos();
     let half = 0.5 * (n as f64 - 1.0);
+    let offsets = config.sampling.offsets(scale);
+    let weight = 1.0 / (offsets.len() * offsets.len()) as f32;
     let rgb = input.rgb.data();
     let mut out = vec![0f32; CHANNELS * n * n];
     for i in 0..n {
         for j in 0..n {
-            // Crop x runs along the cluster's major axis.
-            let (x, y) = ((j as f64 - half) * scale, (i as f64 - half) * scale);
-            let u = centre_px[0] + cos * x - sin * y;
-            let v = centre_px[1] + sin * x + cos * y;
             let at = i * n + j;
-            for c in 0..3 {
-                out[c * n * n + at] = sample(w, h, u, v, |k| f32::from(rgb[3 * k + c]) / 255.0);
-            }
-            out[3 * n * n + at] = sample(w, h, u, v, |k| input.deformation_m[k] * 1e3);
-            if let Some(label) = mask_label {
-                out[4 * n * n + at] = sample(w, h, u, v, |k| if input.labels.labels[k] == label { 1.0 } else { 0.0 });
+            for (dy, dx) in offsets.iter().flat_map(|&dy| offsets.iter().map(move |&dx| (dy, dx))) {
+                // Crop x runs along the cluster's major axis.
+                let (x, y) = ((j as f64 - half + dx) * scale, (i as f64 - half + dy) * scale);
+                let u = centre_px[0] + cos * x - sin * y;
+                let v = centre_px[1] + sin * x + cos * y;
+                for c in 0..3 {
+                    out[c * n * n + at] += weight * sample(w, h, u, v, |k| f32::from(rgb[3 * k + c]) / 255.0);
+                }
+                out[3 * n * n + at] += weight * sample(w, h, u, v, |k| input.deformation_m[k] * 1e3);
+                if let Some(label) = mask_label {
+                    out[4 * n * n + at] +=
+                        weight * sample(w, h, u, v, |k| if input.labels.labels[k] == label { 1.0 } else { 0.0 });
+                }
             }
         }
     }
@@ -259,7 +293,7 @@ mod tests {
     fn the_crop_is_centred_and_turned_onto_the_major_axis() {
         let (rgb, depth, labels) = frame();
         let input = ClusterInput { rgb: &rgb, deformation_m: &depth, labels: &labels };
-        let config = CropConfig { crop_px: 32.0, output_px: 32 };
+        let config = CropConfig { crop_px: 32.0, output_px: 32, ..CropConfig::default() };
         let n = 32;
         // Angle 0: the bar stays along the crop's rows, through its centre.
         let crop = crop_cluster(&input, &cluster(0.0), &config).unwrap();
@@ -270,6 +304,29 @@ mod tests {
         // Angle 90°: the crop's x axis runs along +v, so the horizontal bar turns vertical.
         let turned = crop_cluster(&input, &cluster(std::f64::consts::FRAC_PI_2), &config).unwrap();
         assert!(turned[8 * n + 16] > 0.9 && turned[16 * n + 4] < 0.1);
+    }
+
+    #[test]
+    fn area_sampling_averages_what_point_sampling_aliases() {
+        // Red stripes one sensor pixel wide, every other column: finer than the output grid.
+        let (mut rgb, _, labels) = frame();
+        for k in 0..64 * 64 {
+            rgb.data_mut()[3 * k] = if k % 2 == 0 { 255 } else { 0 };
+        }
+        let depth = vec![0.004f32; 64 * 64];
+        let input = ClusterInput { rgb: &rgb, deformation_m: &depth, labels: &labels };
+        let n = 8;
+        let point = CropConfig { crop_px: 24.0, output_px: n, sampling: CropSampling::Point };
+        let area = CropConfig { sampling: CropSampling::Area, ..point };
+        let crop = |config: &CropConfig| crop_centre(&input, [32.5, 32.5], config).unwrap();
+        let (aliased, averaged) = (crop(&point), crop(&area));
+        // Output pixel centres 3 sensor pixels apart land on stripes of alternating colour.
+        let red = |chw: &[f32]| chw[..n * n].to_vec();
+        assert!(red(&aliased).iter().any(|&v| v > 0.9) && red(&aliased).iter().any(|&v| v < 0.1), "{aliased:?}");
+        assert!(red(&averaged).iter().all(|&v| (v - 0.5).abs() < 0.2), "{averaged:?}");
+        // A uniform deformation reads the same either way.
+        let deformation = |chw: &[f32]| chw[3 * n * n..4 * n * n].to_vec();
+        assert!(deformation(&aliased).iter().chain(&deformation(&averaged)).all(|&v| (v - 4.0).abs() < 1e-4));
     }
 
     #[test]
@@ -296,12 +353,14 @@ mod tests {
             crop_cluster(&input, &no_pose, &CropConfig::default()),
             Err(PreprocessError::NoImagePose { label: 1 })
         );
-        let centred = crop_centre(&input, [40.0, 20.0], &CropConfig { crop_px: 32.0, output_px: 32 }).unwrap();
+        let centred =
+            crop_centre(&input, [40.0, 20.0], &CropConfig { crop_px: 32.0, output_px: 32, ..CropConfig::default() })
+                .unwrap();
         assert!(
             centred[16 * 32 + 16] > 0.9 && centred[4 * 32 * 32..].iter().all(|&m| m == 0.0),
             "no mask without a cluster"
         );
-        let zero = CropConfig { crop_px: 300.0, output_px: 0 };
+        let zero = CropConfig { crop_px: 300.0, output_px: 0, ..CropConfig::default() };
         assert!(matches!(crop_cluster(&input, &cluster(0.0), &zero), Err(PreprocessError::Config(_))));
     }
 }
