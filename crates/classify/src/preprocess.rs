@@ -149,23 +149,41 @@ fn check(input: &ClusterInput<'_>, config: &CropConfig) -> Result<(), Preprocess
     Ok(())
 }
 
-/// Bilinear sample of one channel; 0 outside the image or where the value is not finite.
-fn sample(width: usize, height: usize, u: f64, v: f64, value: impl Fn(usize) -> f32) -> f32 {
-    let (u0, v0) = (u.floor(), v.floor());
-    let (fu, fv) = ((u - u0) as f32, (v - v0) as f32);
-    let mut total = 0.0;
-    for (du, dv, weight) in
-        [(0, 0, (1.0 - fu) * (1.0 - fv)), (1, 0, fu * (1.0 - fv)), (0, 1, (1.0 - fu) * fv), (1, 1, fu * fv)]
-    {
-        let (x, y) = (u0 as i64 + du, v0 as i64 + dv);
-        if weight > 0.0 && x >= 0 && y >= 0 && (x as usize) < width && (y as usize) < height {
-            let sampled = value(y as usize * width + x as usize);
+/// The pixels a bilinear sample at (u, v) reads and their weights, found once and read for
+/// every channel: only taps inside the image with a positive weight, at most four.
+struct BilinearTaps {
+    taps: [(usize, f32); 4],
+    len: usize,
+}
+
+impl BilinearTaps {
+    fn at(width: usize, height: usize, u: f64, v: f64) -> Self {
+        let (u0, v0) = (u.floor(), v.floor());
+        let (fu, fv) = ((u - u0) as f32, (v - v0) as f32);
+        let mut taps = Self { taps: [(0, 0.0); 4], len: 0 };
+        for (du, dv, weight) in
+            [(0, 0, (1.0 - fu) * (1.0 - fv)), (1, 0, fu * (1.0 - fv)), (0, 1, (1.0 - fu) * fv), (1, 1, fu * fv)]
+        {
+            let (x, y) = (u0 as i64 + du, v0 as i64 + dv);
+            if weight > 0.0 && x >= 0 && y >= 0 && (x as usize) < width && (y as usize) < height {
+                taps.taps[taps.len] = (y as usize * width + x as usize, weight);
+                taps.len += 1;
+            }
+        }
+        taps
+    }
+
+    /// One channel's bilinear sample; 0 outside the image or where the value is not finite.
+    fn read(&self, value: impl Fn(usize) -> f32) -> f32 {
+        let mut total = 0.0;
+        for &(k, weight) in &self.taps[..self.len] {
+            let sampled = value(k);
             if sampled.is_finite() {
                 total += weight * sampled;
             }
         }
+        total
     }
-    total
 }
 
 /// The 5-channel CHW input of one cluster.
@@ -214,13 +232,14 @@ fn crop_at(
                 let (x, y) = ((j as f64 - half + dx) * scale, (i as f64 - half + dy) * scale);
                 let u = centre_px[0] + cos * x - sin * y;
                 let v = centre_px[1] + sin * x + cos * y;
+                let taps = BilinearTaps::at(w, h, u, v);
                 for c in 0..3 {
-                    out[c * n * n + at] += weight * sample(w, h, u, v, |k| f32::from(rgb[3 * k + c]) / 255.0);
+                    out[c * n * n + at] += weight * taps.read(|k| f32::from(rgb[3 * k + c]) / 255.0);
                 }
-                out[3 * n * n + at] += weight * sample(w, h, u, v, |k| input.deformation_m[k] * 1e3);
+                out[3 * n * n + at] += weight * taps.read(|k| input.deformation_m[k] * 1e3);
                 if let Some(label) = mask_label {
                     out[4 * n * n + at] +=
-                        weight * sample(w, h, u, v, |k| if input.labels.labels[k] == label { 1.0 } else { 0.0 });
+                        weight * taps.read(|k| if input.labels.labels[k] == label { 1.0 } else { 0.0 });
                 }
             }
         }
