@@ -59,8 +59,10 @@ pub struct TrainConfig {
     #[serde(default)]
     pub torchvision_weights: Option<std::path::PathBuf>,
     /// Fine-tune: start from this pinch model (its weights and channel statistics) instead of
-    /// a fresh network. Its input shape must equal this config's; its crop may differ
-    /// (`crop_px`: the fine-tune learns the new scale).
+    /// a fresh network. Its network (channels, classes) must be this config's; its crop and
+    /// input size may differ, since the trunk ends in a global average pool. Keeping
+    /// `crop_px / output_px` widens or narrows the field of view at the model's scale;
+    /// changing it changes the objects' scale, which the fine-tune has to learn.
     #[serde(default)]
     pub init_model: Option<std::path::PathBuf>,
     /// Seed of the split, initialisation order, shuffling and augmentation.

@@ -143,21 +143,25 @@ fn differing_fields(a: &TrainConfig, b: &TrainConfig) -> Vec<String> {
         .collect()
 }
 
-/// The model a fine-tuning run starts from, checked against the config's input. The crop may
-/// cover more or less of the sensor image than the model's did (`crop_px`): the input keeps its
-/// shape, only the objects' scale in it changes, and the fine-tune learns the new scale.
-fn initial_model(path: &Path, config: &TrainConfig, device: &Device) -> Result<(ClassifierNet, ModelMeta), TrainError> {
+/// The model a fine-tuning run starts from, checked against the config's network. The crop
+/// (`crop_px`) and the input size (`output_px`) may differ from the model's: the same ratio of
+/// the two shows the model's scale over a wider or narrower field of view, another ratio a new
+/// scale, which the fine-tune has to learn.
+fn initial_model(path: &Path, device: &Device) -> Result<(ClassifierNet, ModelMeta), TrainError> {
     let files = ModelFiles::new(path);
     let (net, meta) = load_model(&files, device)?;
-    let expected = [CHANNELS, config.output_px, config.output_px];
-    if meta.input_shape != expected || meta.net != NetConfig::default() {
+    // The trunk ends in a global average pool, so the weights take any input size: only the
+    // network itself (channels, classes) has to match. The input size and the crop are the
+    // config's, and the fine-tune records them.
+    if meta.net != NetConfig::default() {
         return Err(TrainError::Config(ConfigError::Invalid {
             origin: files.meta().display().to_string(),
             field: "init_model",
             problem: format!(
-                "takes input {:?} with {} classes; the config needs {expected:?} with {}",
-                meta.input_shape,
+                "is a network of {} input channels and {} classes; the config trains {} and {}",
+                meta.net.in_channels,
                 meta.net.num_classes,
+                NetConfig::default().in_channels,
                 NetConfig::default().num_classes
             ),
         }));
@@ -225,7 +229,7 @@ pub fn train(
     let device = Device::flex().autodiff();
     device.seed(config.seed);
     let init = match (&config.init_model, &previous) {
-        (Some(path), None) => Some(initial_model(path, config, &device)?),
+        (Some(path), None) => Some(initial_model(path, &device)?),
         _ => None,
     };
     let mut inputs = load_samples(&dataset, &frames, config, &mut observer)?;

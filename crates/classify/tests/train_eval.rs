@@ -178,11 +178,16 @@ fn fine_tuning_starts_from_the_given_model() {
     let rescaled = ModelFiles::new(dir.path().join("wider.safetensors"));
     train(dataset(), &rescaled, &wider, false, |_| {}).unwrap();
     assert_eq!(read_meta(&rescaled).unwrap().crop, wider.crop());
-    // A model of another input size cannot be the start.
-    let other = TrainConfig { output_px: 64, ..config };
-    let elsewhere = ModelFiles::new(dir.path().join("other.safetensors"));
-    let err = train(dataset(), &elsewhere, &other, false, |_| {}).unwrap_err().to_string();
-    assert!(err.contains("tiny.json") && err.contains("init_model"), "{err}");
+    // Another input size too, since the trunk ends in a global average pool: the crop at the
+    // model's scale over a field of view half as wide again. The tiny model has not seen the
+    // wider margins, so its loss there lies between its own and a fresh network's (measured:
+    // 1.74 against 3.05 fresh).
+    let wider_field = TrainConfig { crop_px: 1.5 * config.crop_px, output_px: 48, ..config };
+    let larger = ModelFiles::new(dir.path().join("larger.safetensors"));
+    let report = train(dataset(), &larger, &wider_field, false, |_| {}).unwrap();
+    assert_eq!(read_meta(&larger).unwrap().input_shape, [5, 48, 48]);
+    let larger_first = report.progress.history[0].mean_loss;
+    assert!(larger_first < 0.8 * fresh_first, "{larger_first} vs fresh {fresh_first}");
 }
 
 #[test]
