@@ -1,8 +1,11 @@
 //! Tactile dataset generation: the paper's collection protocol (§III-E.1) in simulation.
 //!
 //! Each press puts the object on the right (lower) sensor and presses the left one onto it,
-//! recording both sensors' RGB and depth at `frames_per_press` indentations from 3 mm (where
-//! perception first sees the object) to a random final depth. Classes:
+//! recording both sensors' RGB and depth at `frames_per_press` indentations from the first at
+//! which perception sees the object on both sensors to a random final depth. The paper captured
+//! its frames "once the object became discernible"; a frame at perception's 3 mm threshold
+//! itself holds no point deformed by more than 3 mm, so it shows perception nothing, which is
+//! label 22's "nothing detected", not the object's label. Classes:
 //!
 //! - 1–20: one catalogue object, lying on the sensor at a random yaw, small tilt and offset;
 //! - 21: two screws side by side, from the limited set of pairings in [`SCREW_PAIRINGS`]
@@ -20,6 +23,7 @@ use crate::tactile::{
 use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
 use pinch_core::dataset::{DatasetError, DatasetLayout, FORMAT, Manifest, PressEntry, PressMeta};
 use pinch_tactile::sensor::{Calibration, SensorError, deepest_deformation_m, write_depth_png_um, write_rgb_png};
+use pinch_tactile::{Perceiver, PerceptionConfig, PerceptionError};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use std::path::Path;
@@ -65,6 +69,11 @@ pub enum DatasetGenError {
     Render(#[from] RenderError),
     #[error(transparent)]
     Sensor(#[from] SensorError),
+    #[error(transparent)]
+    Perception(#[from] PerceptionError),
+    /// Perception found no contact on both sensors at any indentation up to the final one.
+    #[error("perception sees no contact on both sensors up to the final indentation of {:.2} mm", depth_m * 1e3)]
+    NotDiscernible { depth_m: f64 },
     #[error("{path}: {source}")]
     Io { path: String, source: std::io::Error },
     #[error("invalid dataset spec: {0}")]
@@ -197,10 +206,40 @@ fn render_frame(
 /// deepest overlap can jump past the target when a thin feature enters the pixel rays).
 const POSE_DRAWS: usize = 20;
 
+/// The first frame's indentation is searched in steps of this past perception's threshold.
+const DISCERNIBLE_STEP_M: f64 = 1e-4;
+
+/// Both sensors' frames at the shallowest indentation, in [`DISCERNIBLE_STEP_M`] steps past
+/// perception's threshold, at which perception finds a contact on each; with its depth. An
+/// empty sensor ([`Contents::Nothing`]) is rendered at the threshold, as before the search.
+fn first_discernible_frame(
+    calib: &Calibration,
+    perceiver: &Perceiver,
+    what: &Contents,
+    final_depth_m: f64,
+    opts: &RenderOptions,
+) -> Result<(f64, (TactileRender, TactileRender)), DatasetGenError> {
+    let threshold_m = perceiver.config().deformation_threshold_m.min(final_depth_m);
+    if matches!(what, Contents::Nothing) {
+        return Ok((threshold_m, render_frame(calib, what, threshold_m, opts)?));
+    }
+    let steps = ((final_depth_m - threshold_m) / DISCERNIBLE_STEP_M).ceil() as usize;
+    for step in 1..=steps {
+        let depth_m = (threshold_m + step as f64 * DISCERNIBLE_STEP_M).min(final_depth_m);
+        let frames = render_frame(calib, what, depth_m, opts)?;
+        let seen = |frame: &TactileRender| perceiver.perceive_depth(&frame.depth).map(|p| !p.clusters.is_empty());
+        if seen(&frames.0)? && seen(&frames.1)? {
+            return Ok((depth_m, frames));
+        }
+    }
+    Err(DatasetGenError::NotDiscernible { depth_m: final_depth_m })
+}
+
 /// Renders and writes one press; its `press.json` last.
 fn generate_press(
     layout: &DatasetLayout,
     calib: &Calibration,
+    perceiver: &Perceiver,
     plan: &PressPlan,
     spec: &DatasetSpec,
 ) -> Result<PressEntry, DatasetGenError> {
@@ -209,8 +248,10 @@ fn generate_press(
     std::fs::create_dir_all(&dir).map_err(|source| DatasetGenError::Io { path: dir.display().to_string(), source })?;
     let mut draw = 0;
     loop {
-        match render_press_frames(layout, calib, plan, spec, &mut rng) {
-            Err(DatasetGenError::Render(RenderError::PoseOutsideSensor { .. })) if draw + 1 < POSE_DRAWS => draw += 1,
+        match render_press_frames(layout, calib, perceiver, plan, spec, &mut rng) {
+            Err(
+                DatasetGenError::Render(RenderError::PoseOutsideSensor { .. }) | DatasetGenError::NotDiscernible { .. },
+            ) if draw + 1 < POSE_DRAWS => draw += 1,
             Err(e) => return Err(e),
             Ok(meta) => {
                 layout.finish_press(&meta)?;
@@ -224,19 +265,24 @@ fn generate_press(
 fn render_press_frames(
     layout: &DatasetLayout,
     calib: &Calibration,
+    perceiver: &Perceiver,
     plan: &PressPlan,
     spec: &DatasetSpec,
     rng: &mut ChaCha8Rng,
 ) -> Result<PressMeta, DatasetGenError> {
     let (what, object_labels) = contents(plan, spec, rng)?;
     let final_depth = rng.random_range(spec.final_depth_m.0..=spec.final_depth_m.1);
-    let first_depth = 0.003f64.min(final_depth);
+    let opts = |k: usize| RenderOptions { seed: plan.seed.wrapping_add(k as u64), ..RenderOptions::default() };
+    let (first_depth, first_frames) = first_discernible_frame(calib, perceiver, &what, final_depth, &opts(0))?;
+    let mut first_frames = Some(first_frames);
     let n = spec.frames_per_press;
     let depths: Vec<f64> =
         (0..n).map(|k| first_depth + (final_depth - first_depth) * k as f64 / (n.max(2) - 1) as f64).collect();
     for (k, depth) in depths.iter().enumerate() {
-        let opts = RenderOptions { seed: plan.seed.wrapping_add(k as u64), ..RenderOptions::default() };
-        let (right, left) = render_frame(calib, &what, *depth, &opts)?;
+        let (right, left) = match first_frames.take() {
+            Some(frames) => frames,
+            None => render_frame(calib, &what, *depth, &opts(k))?,
+        };
         for (sensor, frame) in [("right", &right), ("left", &left)] {
             write_rgb_png(&layout.rgb(&plan.id, sensor, k), &frame.rgb)?;
             write_depth_png_um(&layout.depth(&plan.id, sensor, k), &frame.depth)?;
@@ -276,6 +322,7 @@ fn provenance(spec: &DatasetSpec) -> Vec<(String, String)> {
         ("labels".into(), format!("{:?}", spec.labels)),
         ("final_depth_m".into(), format!("{:?}", spec.final_depth_m)),
         ("max_offset_m".into(), spec.max_offset_m.to_string()),
+        ("first_frame".into(), "discernible on both sensors".into()),
     ]
 }
 
@@ -309,6 +356,14 @@ pub fn generate(
     if let Some((i, twice)) = spec.labels.iter().enumerate().find(|(i, l)| spec.labels[..*i].contains(l)) {
         return Err(DatasetGenError::Spec(format!("label {twice} is listed twice (again at position {})", i + 1)));
     }
+    let perceiver = Perceiver::new(calib, PerceptionConfig::default())?;
+    let (shallowest, deepest) = spec.final_depth_m;
+    let threshold = perceiver.config().deformation_threshold_m;
+    if !(shallowest.is_finite() && deepest.is_finite() && threshold < shallowest && shallowest <= deepest) {
+        return Err(DatasetGenError::Spec(format!(
+            "final indentations {shallowest}..{deepest} m must be ordered and deeper than perception's {threshold} m threshold"
+        )));
+    }
     let layout = DatasetLayout::new(out);
     std::fs::create_dir_all(out).map_err(|source| DatasetGenError::Io { path: out.display().to_string(), source })?;
     if layout.manifest().exists() {
@@ -336,7 +391,7 @@ pub fn generate(
                 reused += 1;
                 PressEntry { id: meta.id, label: meta.label, frames: meta.frames }
             }
-            _ => generate_press(&layout, calib, plan, spec)?,
+            _ => generate_press(&layout, calib, &perceiver, plan, spec)?,
         };
         manifest.presses.push(entry);
         layout.write_manifest(&manifest)?;

@@ -31,15 +31,29 @@ fn generates_a_complete_dataset_and_resumes_only_what_is_missing() {
     assert!(layout.check_files(&manifest).is_empty());
     assert!(Calibration::from_path(&dir.path().join("calibration.toml")).is_ok());
 
-    // Perception on the last (deepest) frame of each press sees every object pressed.
+    // Perception on the last (deepest) frame of each press sees every object pressed, and on
+    // every frame, the first one too, it sees a contact on both sensors: the press is recorded
+    // from where the object became discernible, as the paper's was.
     let perceiver = Perceiver::new(&calib, PerceptionConfig::default()).unwrap();
+    let clusters = |id: &str, sensor: &str, frame: usize| {
+        let depth = read_depth_png_um(&layout.depth(id, sensor, frame)).unwrap();
+        perceiver.perceive_depth(&depth).unwrap().clusters.len()
+    };
     for (entry, expected) in manifest.presses.iter().zip([1usize, 1, 2]) {
         for sensor in ["right", "left"] {
-            let depth = read_depth_png_um(&layout.depth(&entry.id, sensor, 2)).unwrap();
-            let clusters = perceiver.perceive_depth(&depth).unwrap().clusters.len();
             // A tilted screw can show its head and its tip as two contacts, so "at least".
-            assert!(clusters >= expected, "press {} ({sensor}) shows {clusters} clusters", entry.id);
+            let last = clusters(&entry.id, sensor, 2);
+            assert!(last >= expected, "press {} ({sensor}) shows {last} clusters", entry.id);
+            for frame in 0..2 {
+                assert!(
+                    clusters(&entry.id, sensor, frame) > 0,
+                    "press {} ({sensor}) frame {frame} shows nothing",
+                    entry.id
+                );
+            }
         }
+        let depths = layout.read_press(&entry.id).unwrap().press_depths_m;
+        assert!(depths[0] > 0.003 && depths.windows(2).all(|w| w[0] < w[1]), "{depths:?}");
     }
 
     // An interrupted run: one press lost its metadata (written last), so only it is redone.
@@ -82,6 +96,8 @@ fn a_bad_spec_is_refused_before_anything_is_written() {
         (DatasetSpec { labels: vec![3, 3], ..spec() }, "label 3 is listed twice"),
         (DatasetSpec { labels: vec![3, 99], ..spec() }, "label 99 is not a class"),
         (DatasetSpec { frames_per_press: usize::MAX, ..spec() }, "at most 10000"),
+        (DatasetSpec { final_depth_m: (0.002, 0.0025), ..spec() }, "deeper than perception's 0.003 m threshold"),
+        (DatasetSpec { final_depth_m: (0.006, 0.005), ..spec() }, "must be ordered"),
     ];
     for (spec, expected) in cases {
         let err = generate(&out, &calib, &spec, |_, _| {}).unwrap_err().to_string();
