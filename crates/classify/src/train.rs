@@ -150,9 +150,7 @@ fn differing_fields(a: &TrainConfig, b: &TrainConfig) -> Vec<String> {
 fn initial_model(path: &Path, device: &Device) -> Result<(ClassifierNet, ModelMeta), TrainError> {
     let files = ModelFiles::new(path);
     let (net, meta) = load_model(&files, device)?;
-    // The trunk ends in a global average pool, so the weights take any input size: only the
-    // network itself (channels, classes) has to match. The input size and the crop are the
-    // config's, and the fine-tune records them.
+    // The trunk ends in a global average pool, so the weights take any input size.
     if meta.net != NetConfig::default() {
         return Err(TrainError::Config(ConfigError::Invalid {
             origin: files.meta().display().to_string(),

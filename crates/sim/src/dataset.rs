@@ -219,15 +219,16 @@ fn first_discernible_frame(
     final_depth_m: f64,
     opts: &RenderOptions,
 ) -> Result<(f64, (TactileRender, TactileRender)), DatasetGenError> {
-    let threshold_m = perceiver.config().deformation_threshold_m.min(final_depth_m);
+    // `generate` refuses final depths at or below the threshold.
+    let threshold_m = perceiver.config().deformation_threshold_m;
     if matches!(what, Contents::Nothing) {
         return Ok((threshold_m, render_frame(calib, what, threshold_m, opts)?));
     }
+    let seen = |frame: &TactileRender| perceiver.perceive_depth(&frame.depth).map(|p| !p.clusters.is_empty());
     let steps = ((final_depth_m - threshold_m) / DISCERNIBLE_STEP_M).ceil() as usize;
     for step in 1..=steps {
         let depth_m = (threshold_m + step as f64 * DISCERNIBLE_STEP_M).min(final_depth_m);
         let frames = render_frame(calib, what, depth_m, opts)?;
-        let seen = |frame: &TactileRender| perceiver.perceive_depth(&frame.depth).map(|p| !p.clusters.is_empty());
         if seen(&frames.0)? && seen(&frames.1)? {
             return Ok((depth_m, frames));
         }
