@@ -332,14 +332,9 @@ fn provenance(spec: &DatasetSpec) -> Vec<(String, String)> {
 pub const MAX_FRAMES_PER_PRESS: usize = 10_000;
 pub const MAX_PRESSES_PER_CLASS: usize = 100_000;
 
-/// Generates (or resumes) a dataset in `out`. `progress(done, total)` is called after each
-/// press. The manifest is rewritten after every press, so it always lists what is complete.
-pub fn generate(
-    out: &Path,
-    calib: &Calibration,
-    spec: &DatasetSpec,
-    mut progress: impl FnMut(usize, usize),
-) -> Result<GenerateSummary, DatasetGenError> {
+/// Refuses a spec that would plan nothing, too much, an unknown or repeated label, or a final
+/// indentation that perception's `threshold` m would never see past, before anything is written.
+fn check_spec(spec: &DatasetSpec, threshold: f64) -> Result<(), DatasetGenError> {
     if spec.frames_per_press == 0 || spec.presses_per_class == 0 || spec.labels.is_empty() {
         return Err(DatasetGenError::Spec(
             "presses per class, frames per press and the label list must be non-empty".into(),
@@ -357,14 +352,26 @@ pub fn generate(
     if let Some((i, twice)) = spec.labels.iter().enumerate().find(|(i, l)| spec.labels[..*i].contains(l)) {
         return Err(DatasetGenError::Spec(format!("label {twice} is listed twice (again at position {})", i + 1)));
     }
-    let perceiver = Perceiver::new(calib, PerceptionConfig::default())?;
     let (shallowest, deepest) = spec.final_depth_m;
-    let threshold = perceiver.config().deformation_threshold_m;
     if !(shallowest.is_finite() && deepest.is_finite() && threshold < shallowest && shallowest <= deepest) {
         return Err(DatasetGenError::Spec(format!(
             "final indentations {shallowest}..{deepest} m must be ordered and deeper than perception's {threshold} m threshold"
         )));
     }
+    Ok(())
+}
+
+/// Generates (or resumes) a dataset in `out`. `progress(done, total)` is called after each
+/// press. The manifest is rewritten after every press, so it always lists what is complete.
+pub fn generate(
+    out: &Path,
+    calib: &Calibration,
+    spec: &DatasetSpec,
+    mut progress: impl FnMut(usize, usize),
+) -> Result<GenerateSummary, DatasetGenError> {
+    let perception = PerceptionConfig::default();
+    check_spec(spec, perception.deformation_threshold_m)?;
+    let perceiver = Perceiver::new(calib, perception)?;
     let layout = DatasetLayout::new(out);
     std::fs::create_dir_all(out).map_err(|source| DatasetGenError::Io { path: out.display().to_string(), source })?;
     if layout.manifest().exists() {
