@@ -4,6 +4,7 @@
 use pinch_core::TactileFrame;
 use pinch_tactile::Perception;
 use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
 
 /// One fingertip's view of the held object: its frame and the perception of it.
 #[derive(Debug, Clone)]
@@ -13,10 +14,32 @@ pub struct TactileView<'a> {
 }
 
 /// A class and the classifier's confidence in it (softmax probability, 0–1).
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Prediction {
     pub label: u8,
     pub confidence: f32,
+    /// Every class's probability, by label, where the classifier gives them (empty where it
+    /// names only its choice). The attempt records keep them, so a decision rule can be
+    /// re-scored on a finished run.
+    #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
+    pub probabilities: BTreeMap<u8, f32>,
+}
+
+impl Prediction {
+    /// A prediction that names only its class and confidence.
+    pub fn new(label: u8, confidence: f32) -> Self {
+        Self { label, confidence, probabilities: BTreeMap::new() }
+    }
+
+    /// The most probable class other than `excluded`, with its probability; `None` where the
+    /// distribution is not known or holds no other class.
+    pub fn best_except(&self, excluded: u8) -> Option<(u8, f32)> {
+        self.probabilities
+            .iter()
+            .filter(|&(&label, _)| label != excluded)
+            .max_by(|a, b| a.1.total_cmp(b.1).then(b.0.cmp(a.0)))
+            .map(|(&label, &p)| (label, p))
+    }
 }
 
 /// Why a classifier could not answer.
@@ -27,4 +50,27 @@ pub trait ObjectClassifier: Send {
     /// One prediction from one or more views (one per fingertip sensor in use); a classifier
     /// that reads one view uses the first.
     fn classify(&mut self, views: &[TactileView<'_>]) -> Result<Prediction, ClassifierError>;
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_best_other_class_comes_from_the_distribution() {
+        let plane = Prediction { label: 22, confidence: 0.5, probabilities: [(1, 0.2), (7, 0.3), (22, 0.5)].into() };
+        assert_eq!(plane.best_except(22), Some((7, 0.3)));
+        assert_eq!(plane.best_except(1), Some((22, 0.5)));
+        assert_eq!(Prediction::new(22, 0.5).best_except(22), None, "no distribution, no runner-up");
+    }
+
+    #[test]
+    fn a_tie_goes_to_the_lower_label_and_old_records_still_read() {
+        let tied = Prediction { label: 3, confidence: 0.4, probabilities: [(3, 0.4), (8, 0.3), (6, 0.3)].into() };
+        assert_eq!(tied.best_except(3), Some((6, 0.3)));
+        let old: Prediction = serde_json::from_str(r#"{"label":3,"confidence":0.9}"#).unwrap();
+        assert_eq!(old, Prediction::new(3, 0.9));
+        let round: Prediction = serde_json::from_str(&serde_json::to_string(&tied).unwrap()).unwrap();
+        assert_eq!(round, tied);
+    }
 }

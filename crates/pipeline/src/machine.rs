@@ -558,10 +558,10 @@ impl Pipeline {
         let left_view = TactileView { frame: &left, perception: &left_perception };
         let right_only = self.classify(std::slice::from_ref(&right_view))?;
         let both = self.classify(&[right_view, left_view])?;
-        let prediction = if self.config.use_both_sensors { both } else { right_only };
+        let prediction = if self.config.use_both_sensors { both.clone() } else { right_only.clone() };
         scratch.prediction_right_only = Some(right_only);
         scratch.prediction_both = Some(both);
-        scratch.prediction = Some(prediction);
+        scratch.prediction = Some(prediction.clone());
         if self.config.reject_labels.contains(&prediction.label) {
             if self.config.singulation.applies(prediction.label, scratch.singulations) {
                 return go(State::Singulate, format!("label {}: loosening to let all but one fall", prediction.label));
@@ -597,7 +597,7 @@ impl Pipeline {
         if sensed {
             return go(State::Control, widened);
         }
-        let label = scratch.prediction.map_or(0, |p| p.label);
+        let label = scratch.prediction.as_ref().map_or(0, |p| p.label);
         self.open_and_end(scratch, Outcome::Rejected { label }, State::Singulate)?;
         go(State::Initial, format!("{widened}: nothing is held, released as label {label}"))
     }
@@ -657,6 +657,7 @@ impl Pipeline {
         let at = device(State::Sort);
         let label = scratch
             .prediction
+            .as_ref()
             .map(|p| p.label)
             .ok_or(PipelineError::Algorithm { state: State::Sort, detail: "nothing classified".into() })?;
         let bin = *self.config.bins.pose_for(label);

@@ -151,7 +151,7 @@ impl SingulationSummary {
             s.attempts += 1;
             s.one_object_after += usize::from(holds_one_object(r));
             s.sorted += usize::from(matches!(r.outcome, Outcome::Sorted { .. }));
-            s.succeeded += usize::from(succeeded(r, reject, |r| r.prediction));
+            s.succeeded += usize::from(succeeded(r, reject, |r| r.prediction.as_ref()));
             s.released += usize::from(matches!(r.outcome, Outcome::Rejected { .. }));
             s.lost_in_control += usize::from(r.outcome == Outcome::LostInControl);
         }
@@ -202,7 +202,7 @@ fn holds_one_object(record: &AttemptRecord) -> bool {
     record.ground_truth_labels.as_ref().is_some_and(|l| l.len() == 1)
 }
 
-fn succeeded(record: &AttemptRecord, reject: &[u8], pick: fn(&AttemptRecord) -> Option<Prediction>) -> bool {
+fn succeeded(record: &AttemptRecord, reject: &[u8], pick: fn(&AttemptRecord) -> Option<&Prediction>) -> bool {
     pick(record).is_some_and(|p| is_success(truth_of(record), p.label, reject))
 }
 
@@ -210,7 +210,7 @@ fn score(
     name: &str,
     records: &[AttemptRecord],
     reject: &[u8],
-    pick: fn(&AttemptRecord) -> Option<Prediction>,
+    pick: fn(&AttemptRecord) -> Option<&Prediction>,
 ) -> SettingScore {
     let no_interval = Proportion::new(0, 0).wilson_interval(REPORTED_CONFIDENCE);
     let mut s = SettingScore {
@@ -291,10 +291,13 @@ impl RunReport {
                 .iter()
                 .filter(|r| r.ground_truth_labels.as_ref().is_some_and(|l| l.len() > 1))
                 .count(),
-            right_only: score("right fingertip only (paper)", records, reject, |r| r.prediction_right_only),
-            both: score("both fingertips (late fusion)", records, reject, |r| r.prediction_both),
+            right_only: score("right fingertip only (paper)", records, reject, |r| r.prediction_right_only.as_ref()),
+            both: score("both fingertips (late fusion)", records, reject, |r| r.prediction_both.as_ref()),
             both_against_right: PairedComparison::of(records.iter().map(|r| {
-                (succeeded(r, reject, |r| r.prediction_both), succeeded(r, reject, |r| r.prediction_right_only))
+                (
+                    succeeded(r, reject, |r| r.prediction_both.as_ref()),
+                    succeeded(r, reject, |r| r.prediction_right_only.as_ref()),
+                )
             })),
             acted_on_both,
             state_times,
@@ -533,7 +536,7 @@ mod tests {
     use crate::StateVisit;
 
     fn record(truth: &[u8], right: Option<u8>, both: Option<u8>, outcome: Outcome) -> AttemptRecord {
-        let p = |l: Option<u8>| l.map(|label| Prediction { label, confidence: 0.9 });
+        let p = |l: Option<u8>| l.map(|label| Prediction::new(label, 0.9));
         AttemptRecord {
             attempt: 0,
             states: vec![StateVisit { state: State::Grasp, duration_s: 2.0, exit_reason: String::new() }],

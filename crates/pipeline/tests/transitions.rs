@@ -169,7 +169,7 @@ impl ObjectClassifier for ScriptedClassifier {
         if views.len() == 1 {
             self.last = Some(self.labels.pop_front().ok_or("no more scripted labels")?);
         }
-        Ok(Prediction { label: self.last.ok_or("fused call before the right sensor's")?, confidence: 0.9 })
+        Ok(Prediction::new(self.last.ok_or("fused call before the right sensor's")?, 0.9))
     }
 }
 
@@ -282,7 +282,7 @@ fn a_good_attempt_visits_every_state_and_sorts() {
     assert_eq!(states(&record), vec![Initial, Detect, ReadyForGrasp, Grasp, Control, Classification, Sort]);
     assert_eq!(record.outcome, Outcome::Sorted { label: 5 });
     assert_eq!((record.grasp_sensed, record.ground_truth_labels.clone()), (Some(true), Some(vec![5])));
-    assert_eq!(record.prediction.map(|p| p.label), Some(5));
+    assert_eq!(record.prediction.as_ref().map(|p| p.label), Some(5));
     assert_eq!(next, Start::Initial);
     assert!(log.iter().any(|e| e == "move z=0.300"), "moved to label 5's bin: {log:?}");
 }
@@ -692,7 +692,7 @@ fn two_objects_are_loosened_on_and_classified_again_before_the_sorting() {
         vec![Initial, Detect, ReadyForGrasp, Grasp, Control, Classification, Singulate, Control, Classification, Sort]
     );
     assert_eq!((record.outcome.clone(), record.singulations), (Outcome::Sorted { label: 5 }, 1));
-    assert_eq!(record.prediction.map(|p| p.label), Some(5), "the record holds the last classification");
+    assert_eq!(record.prediction.as_ref().map(|p| p.label), Some(5), "the record holds the last classification");
     let singulate = visit(&record, Singulate);
     assert_eq!(singulate.exit_reason, "widened the hold by 5.0 mm and closed it again");
     let model = GripperModel::pinch().unwrap();

@@ -19,7 +19,7 @@ pub struct Args {
     /// Sensor calibration (TOML or JSON); default: the shipped DenseTact 2.0 calibration.
     #[arg(long)]
     calib: Option<PathBuf>,
-    /// Print JSON instead of text.
+    /// Print JSON instead of text, with every class's probability (keyed by label).
     #[arg(long)]
     json: bool,
     #[command(flatten)]
@@ -38,7 +38,18 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     if args.json {
         let rows: Vec<_> = predictions
             .iter()
-            .map(|p| serde_json::json!({"cluster": p.cluster, "label": p.label, "name": label_name(p.label), "confidence": p.confidence}))
+            .map(|p| {
+                let probabilities: serde_json::Map<_, _> = (0..p.probabilities.len())
+                    .map(|i| (classifier.meta().label(i).to_string(), p.probabilities[i].into()))
+                    .collect();
+                serde_json::json!({
+                    "cluster": p.cluster,
+                    "label": p.label,
+                    "name": label_name(p.label),
+                    "confidence": p.confidence,
+                    "probabilities": probabilities,
+                })
+            })
             .collect();
         println!("{}", serde_json::to_string_pretty(&rows)?);
         return Ok(());

@@ -84,16 +84,21 @@ fn train_eval_and_classify_from_the_command_line() {
     assert!(text_report.contains("daily objects") && text_report.contains("held-out"), "{text_report}");
 
     let press = std::fs::read_dir(data.join("presses")).unwrap().next().unwrap().unwrap().path();
-    let out = ok(pinch(&[
-        "classify",
-        "--model",
-        path_str(&model),
-        "--depth",
-        path_str(&press.join("right_depth_001.png")),
-        "--rgb",
-        path_str(&press.join("right_rgb_001.png")),
-    ]));
+    let (depth, rgb) = (press.join("right_depth_001.png"), press.join("right_rgb_001.png"));
+    let classify = |extra: &[&str]| {
+        let args = ["classify", "--model", path_str(&model), "--depth", path_str(&depth), "--rgb", path_str(&rgb)];
+        ok(pinch(&[&args[..], extra].concat()))
+    };
+    let out = classify(&[]);
     assert!(out.contains("label") && out.contains("confidence"), "{out}");
+    let json = classify(&["--json"]);
+    let objects: serde_json::Value = serde_json::from_str(&json).expect("JSON on stdout");
+    let first = &objects[0];
+    let probabilities = first["probabilities"].as_object().expect("every class's probability");
+    assert_eq!(probabilities.len(), 22, "{first}");
+    let total: f64 = probabilities.values().map(|p| p.as_f64().unwrap()).sum();
+    assert!((total - 1.0).abs() < 1e-3, "{first}");
+    assert_eq!(probabilities[&first["label"].to_string()], first["confidence"], "{first}");
 
     // Bad input names what is wrong.
     let bad = pinch(&[

@@ -75,9 +75,15 @@ fn assert_matches_ground_truth(record: &AttemptRecord) {
         Outcome::SafeStop { ref reason } => panic!("attempt {} stopped: {reason}", record.attempt),
         _ => assert!(binned.is_empty(), "attempt {}: {:?}", record.attempt, record.backend),
     }
-    if let (Some(right), Some(both)) = (record.prediction_right_only, record.prediction_both) {
+    if let (Some(right), Some(both)) = (&record.prediction_right_only, &record.prediction_both) {
         assert!((0.0..=1.0).contains(&right.confidence) && (0.0..=1.0).contains(&both.confidence));
-        assert!(record.prediction == Some(both), "the default acts on both fingertips");
+        assert!(record.prediction.as_ref() == Some(both), "the default acts on both fingertips");
+        for p in [right, both] {
+            assert_eq!(p.probabilities.len(), 22, "attempt {}: every class's probability", record.attempt);
+            assert!((p.probabilities.values().sum::<f32>() - 1.0).abs() < 1e-3);
+            assert_eq!(p.probabilities.get(&p.label), Some(&p.confidence));
+            assert!(p.best_except(p.label).is_some_and(|(_, q)| q <= p.confidence));
+        }
     }
 }
 
