@@ -82,6 +82,7 @@ fn pipeline_config(world: &SimWorld) -> Result<PipelineConfig, Error> {
         control_lost_frames: 1,
         max_detect_frames: 5,
         reject_labels: vec![21, 22],
+        plane_max_extent_m: Some(0.002),
         singulation: Singulation::default(),
         use_both_sensors: true,
         bins: one_bin_beside_the_bowl(world),

@@ -1,7 +1,9 @@
 //! What the `classification` state asks of a classifier. The network lives in its own crate;
-//! the pipeline only knows this trait, so any model (or a user's own) plugs in.
+//! the pipeline only knows this trait, so any model (or a user's own) plugs in. Also the one
+//! check the machine makes of an answer against the joints, [`overrule_plane`].
 
 use pinch_core::TactileFrame;
+use pinch_core::dataset::PLANE_LABEL;
 use pinch_tactile::Perception;
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
@@ -31,6 +33,12 @@ impl Prediction {
         Self { label, confidence, probabilities: BTreeMap::new() }
     }
 
+    /// The plane's probability where it exceeds that of the class named, as after
+    /// [`overrule_plane`]; None otherwise.
+    pub fn overruled_plane(&self) -> Option<f32> {
+        self.probabilities.get(&PLANE_LABEL).copied().filter(|&plane| plane > self.confidence)
+    }
+
     /// The most probable class other than `excluded`, with its probability; `None` where the
     /// distribution is not known or holds no other class.
     pub fn best_except(&self, excluded: u8) -> Option<(u8, f32)> {
@@ -52,6 +60,27 @@ pub trait ObjectClassifier: Send {
     fn classify(&mut self, views: &[TactileView<'_>]) -> Result<Prediction, ClassifierError>;
 }
 
+/// A classification as a plane or nothing ([`PLANE_LABEL`]) that the joints contradict, turned
+/// into the most probable other class. A plane is what the fingertips feel pressed against each
+/// other with nothing between; then the pinch extent (the fingertips' distance from the joints
+/// less both gel radii plus both dents, `pinch_control::pinch_extent_m`) is about zero. Where it
+/// exceeds `max_extent_m`, something that thick holds the fingertips apart, so 22 cannot be
+/// right; releasing the object is a failure either way, while its next class may be right. In
+/// the two 225-attempt runs of stage 7 (models/README.md), 14 single held objects were named
+/// 22; 6 of them were held more than 2 mm apart, and no empty grasp was (all at 0.0 mm).
+/// Unchanged where the label is another, the extent or the rule is absent, or the
+/// classifier gives no distribution.
+pub fn overrule_plane(prediction: Prediction, pinch_extent_m: Option<f64>, max_extent_m: Option<f64>) -> Prediction {
+    let contradicted = matches!((pinch_extent_m, max_extent_m), (Some(e), Some(max)) if e > max);
+    if prediction.label != PLANE_LABEL || !contradicted {
+        return prediction;
+    }
+    match prediction.best_except(PLANE_LABEL) {
+        Some((label, confidence)) => Prediction { label, confidence, ..prediction },
+        None => prediction,
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -62,6 +91,23 @@ mod tests {
         assert_eq!(plane.best_except(22), Some((7, 0.3)));
         assert_eq!(plane.best_except(1), Some((22, 0.5)));
         assert_eq!(Prediction::new(22, 0.5).best_except(22), None, "no distribution, no runner-up");
+    }
+
+    #[test]
+    fn a_plane_is_overruled_only_where_the_fingertips_are_held_apart() {
+        let plane = Prediction { label: 22, confidence: 0.5, probabilities: [(1, 0.2), (7, 0.3), (22, 0.5)].into() };
+        let rule = Some(0.002);
+        let overruled = overrule_plane(plane.clone(), Some(0.0052), rule);
+        assert_eq!((overruled.label, overruled.confidence), (7, 0.3));
+        assert_eq!(overruled.probabilities, plane.probabilities, "the distribution is kept");
+        assert_eq!((overruled.overruled_plane(), plane.overruled_plane()), (Some(0.5), None));
+        assert_eq!(overrule_plane(plane.clone(), Some(0.0), rule), plane, "fingertips pressed together: a plane");
+        assert_eq!(overrule_plane(plane.clone(), Some(0.002), rule), plane, "the bound itself is not beyond it");
+        assert_eq!(overrule_plane(plane.clone(), None, rule), plane, "nothing sensed, no extent");
+        assert_eq!(overrule_plane(plane.clone(), Some(0.0052), None), plane, "the rule off");
+        assert_eq!(overrule_plane(Prediction::new(22, 0.5), Some(0.0052), rule), Prediction::new(22, 0.5));
+        let screw = Prediction { label: 7, ..plane };
+        assert_eq!(overrule_plane(screw.clone(), Some(0.0052), rule), screw, "only a plane is overruled");
     }
 
     #[test]

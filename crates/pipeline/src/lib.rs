@@ -17,7 +17,7 @@ pub mod singulation;
 mod state;
 pub mod stats;
 
-pub use classifier::{ClassifierError, ObjectClassifier, Prediction, TactileView};
+pub use classifier::{ClassifierError, ObjectClassifier, Prediction, TactileView, overrule_plane};
 pub use machine::{
     Algorithms, BinLayout, Cell, FingerWait, FrameSink, Pipeline, PipelineConfig, PipelineError, RunSummary, Start,
     TactileClosing,

@@ -6,7 +6,7 @@
 //! `tracing`, and timed into the attempt's record. A device error anywhere ends in the safe
 //! stop: fingers open, arm held, the reason recorded.
 
-use crate::classifier::{ObjectClassifier, Prediction, TactileView};
+use crate::classifier::{ObjectClassifier, Prediction, TactileView, overrule_plane};
 use crate::record::{AttemptRecord, StateVisit};
 use crate::singulation::Singulation;
 use crate::{Outcome, State};
@@ -75,6 +75,10 @@ pub struct PipelineConfig {
     pub max_detect_frames: usize,
     /// Labels that send the machine back to `initial` (21: two screws, 22: plane/nothing).
     pub reject_labels: Vec<u8>,
+    /// A classification as a plane or nothing (22) is overruled, in both classification
+    /// settings, where the pinch extent exceeds this, metres: the machine acts on the most
+    /// probable other class ([`overrule_plane`]; None: the paper, every 22 is released).
+    pub plane_max_extent_m: Option<f64>,
     /// When a classification in `reject_labels` first loosens the hold and closes it again to
     /// keep one of several held objects ([`crate::singulation`]). [`Singulation::off`]: the
     /// paper's release.
@@ -161,6 +165,19 @@ impl Start {
 struct Step {
     next: State,
     reason: String,
+}
+
+/// Why `classification` goes to `sort`, naming a plane that [`overrule_plane`] overruled.
+fn sort_reason(prediction: &Prediction, pinch_extent_m: Option<f64>) -> String {
+    let chosen = format!("label {} ({:.0} %)", prediction.label, 100.0 * prediction.confidence);
+    match prediction.overruled_plane() {
+        Some(plane) => format!(
+            "{chosen}, not the plane ({:.0} %): the fingertips are held {:.1} mm apart",
+            100.0 * plane,
+            pinch_extent_m.unwrap_or(0.0) * 1e3
+        ),
+        None => chosen,
+    }
 }
 
 fn go(next: State, reason: impl Into<String>) -> Result<Step, PipelineError> {
@@ -556,8 +573,10 @@ impl Pipeline {
         self.save_frames(scratch, &[("right", &right), ("left", &left)])?;
         let right_view = TactileView { frame: &right, perception: &right_perception };
         let left_view = TactileView { frame: &left, perception: &left_perception };
-        let right_only = self.classify(std::slice::from_ref(&right_view))?;
-        let both = self.classify(&[right_view, left_view])?;
+        let (extent_m, max_extent_m) = (scratch.pinch_extent_m, self.config.plane_max_extent_m);
+        let overrule = |p| overrule_plane(p, extent_m, max_extent_m);
+        let right_only = overrule(self.classify(std::slice::from_ref(&right_view))?);
+        let both = overrule(self.classify(&[right_view, left_view])?);
         let prediction = if self.config.use_both_sensors { both.clone() } else { right_only.clone() };
         scratch.prediction_right_only = Some(right_only);
         scratch.prediction_both = Some(both);
@@ -569,7 +588,7 @@ impl Pipeline {
             self.open_and_end(scratch, Outcome::Rejected { label: prediction.label }, State::Classification)?;
             return go(State::Initial, format!("label {} (two objects or a plane): released", prediction.label));
         }
-        go(State::Sort, format!("label {} ({:.0} %)", prediction.label, 100.0 * prediction.confidence))
+        go(State::Sort, sort_reason(&prediction, scratch.pinch_extent_m))
     }
 
     /// See [`crate::singulation`]: widens the hold by `open_by_m` without rolling the

@@ -159,6 +159,29 @@ impl SingulationSummary {
     }
 }
 
+/// What the attempts whose plane (22) the joints overruled ([`crate::overrule_plane`]) came
+/// to, in the setting the machine acted on; each would have been released without the rule.
+#[derive(Debug, Clone, PartialEq, Default, Serialize)]
+pub struct PlaneOverrules {
+    pub attempts: usize,
+    /// Of those, the ones whose ground truth held one object.
+    pub one_object_held: usize,
+    /// Sorted into the object's own bin.
+    pub succeeded: usize,
+}
+
+impl PlaneOverrules {
+    fn of(records: &[AttemptRecord], reject: &[u8]) -> Self {
+        let mut s = Self::default();
+        for r in records.iter().filter(|r| r.prediction.as_ref().is_some_and(|p| p.overruled_plane().is_some())) {
+            s.attempts += 1;
+            s.one_object_held += usize::from(holds_one_object(r));
+            s.succeeded += usize::from(succeeded(r, reject, |r| r.prediction.as_ref()));
+        }
+        s
+    }
+}
+
 /// The summary of a run's records.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct RunReport {
@@ -183,6 +206,7 @@ pub struct RunReport {
     /// How the single objects were held, per label.
     pub held_extents: Vec<HeldExtent>,
     pub singulation: SingulationSummary,
+    pub plane_overrules: PlaneOverrules,
     pub wall_s: f64,
     pub mean_attempt_wall_s: f64,
 }
@@ -303,6 +327,7 @@ impl RunReport {
             state_times,
             held_extents: held_extents(records),
             singulation: SingulationSummary::of(records, reject),
+            plane_overrules: PlaneOverrules::of(records, reject),
             wall_s,
             mean_attempt_wall_s: wall_s / records.len().max(1) as f64,
         }
@@ -466,6 +491,7 @@ pub fn markdown(report: &RunReport, title_line: &str, figures: &ReportFigures) -
     let _ = writeln!(md, "\nWhole run: {:.1} s, {:.2} s per attempt.\n", report.wall_s, report.mean_attempt_wall_s);
     held_extents_section(&mut md, &report.held_extents);
     singulation_section(&mut md, &report.singulation);
+    plane_overrules_section(&mut md, &report.plane_overrules);
     if !figures.frames.is_empty() {
         let _ = writeln!(md, "## Sample tactile frames (at classification)\n");
         for (caption, path) in &figures.frames {
@@ -504,6 +530,25 @@ fn singulation_section(md: &mut String, s: &SingulationSummary) {
          {} held one object at the end (ground truth), {} were sorted ({} into their own bin), {} released \
          after all and {} lost in control. The tables above count each by its last classification.\n",
         s.attempts, s.one_object_after, s.sorted, s.succeeded, s.released, s.lost_in_control
+    );
+}
+
+/// The report's paragraph on [`PlaneOverrules`]; nothing when no plane was overruled.
+fn plane_overrules_section(md: &mut String, s: &PlaneOverrules) {
+    if s.attempts == 0 {
+        return;
+    }
+    let _ = writeln!(
+        md,
+        "## Planes overruled (beyond the paper: the joints hold the fingertips apart)
+"
+    );
+    let _ = writeln!(
+        md,
+        "{} attempts scored a plane or nothing (22) highest while the fingertips were held apart, and were \
+         sorted under their next class instead of released: {} held one object (ground truth), {} went into \
+         its own bin.\n",
+        s.attempts, s.one_object_held, s.succeeded
     );
 }
 
@@ -585,6 +630,32 @@ mod tests {
         );
         let none = RunReport::new(&records[4..], &[21, 22], true);
         assert!(!markdown(&none, "test", &ReportFigures::default()).contains("Singulation"));
+    }
+
+    #[test]
+    fn overruled_planes_are_counted_by_what_they_came_to() {
+        let scored = |truth: &[u8], label: u8, plane: f32| {
+            let p = Prediction { label, confidence: 0.3, probabilities: [(label, 0.3), (22, plane)].into() };
+            let outcome = if label == 22 { Outcome::Rejected { label } } else { Outcome::Sorted { label } };
+            AttemptRecord {
+                prediction: Some(p.clone()),
+                prediction_both: Some(p),
+                ..record(truth, None, None, outcome)
+            }
+        };
+        let records = vec![
+            scored(&[7], 7, 0.5),
+            scored(&[7], 1, 0.6),
+            scored(&[3, 8], 3, 0.4),
+            scored(&[5], 5, 0.2),
+            scored(&[], 22, 0.3),
+        ];
+        let report = RunReport::new(&records, &[21, 22], true);
+        assert_eq!(report.plane_overrules, PlaneOverrules { attempts: 3, one_object_held: 2, succeeded: 1 });
+        let md = markdown(&report, "test", &ReportFigures::default());
+        assert!(md.contains("3 attempts scored a plane") && md.contains("1 went into its own bin"), "{md}");
+        let none = RunReport::new(&records[3..], &[21, 22], true);
+        assert!(!markdown(&none, "test", &ReportFigures::default()).contains("Planes overruled"));
     }
 
     #[test]

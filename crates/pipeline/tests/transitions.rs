@@ -169,7 +169,9 @@ impl ObjectClassifier for ScriptedClassifier {
         if views.len() == 1 {
             self.last = Some(self.labels.pop_front().ok_or("no more scripted labels")?);
         }
-        Ok(Prediction::new(self.last.ok_or("fused call before the right sensor's")?, 0.9))
+        let label = self.last.ok_or("fused call before the right sensor's")?;
+        let runner_up = if label == 5 { 6 } else { 5 };
+        Ok(Prediction { label, confidence: 0.9, probabilities: [(label, 0.9), (runner_up, 0.1)].into() })
     }
 }
 
@@ -236,6 +238,7 @@ fn pipeline(script: Script, log: &Log) -> Pipeline {
         control_lost_frames: 1,
         max_detect_frames: 4,
         reject_labels: vec![21, 22],
+        plane_max_extent_m: None,
         // The paper's release; the singulation tests turn it on.
         singulation: Singulation::off(),
         use_both_sensors: false,
@@ -320,6 +323,34 @@ fn two_screws_or_a_plane_return_to_initial() {
         assert_eq!(states(&record).last(), Some(&State::Classification));
         assert_eq!(next, Start::Initial);
         assert!(log.last().is_some_and(|e| e.starts_with("gripper targets")), "released: {log:?}");
+    }
+}
+
+#[test]
+fn a_plane_the_joints_contradict_is_sorted_as_the_next_class() {
+    // Fingers stalled at the open posture hold the fingertips 45 mm apart, as an object would;
+    // fingers that reach the 20 mm closing press the gels together.
+    for (stalled, outcome) in [(true, Outcome::Sorted { label: 5 }), (false, Outcome::Rejected { label: 22 })] {
+        let log = Log::default();
+        let script = Script {
+            camera: vec![true],
+            right: vec![CENTRED],
+            labels: vec![22],
+            fingers_stall: stalled,
+            ..Script::default()
+        };
+        let mut p = pipeline(script, &log);
+        p.config.plane_max_extent_m = Some(0.002);
+        let (record, _) = p.run_attempt(0, Start::Initial);
+        assert_legal(&record);
+        assert_eq!(record.outcome, outcome, "stalled: {stalled}, extent {:?}", record.pinch_extent_m);
+        let acted = record.prediction.as_ref().unwrap();
+        assert_eq!(acted.probabilities.get(&22), Some(&0.9), "the record keeps what the classifier said");
+        if stalled {
+            let classified = record.states.iter().find(|v| v.state == State::Classification).unwrap();
+            let reason = &classified.exit_reason;
+            assert!(reason.contains("not the plane (90 %)") && reason.contains("mm apart"), "{reason}");
+        }
     }
 }
 

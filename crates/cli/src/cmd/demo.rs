@@ -68,8 +68,9 @@ pub struct Args {
     #[arg(long)]
     json: bool,
     /// TOML file overriding the cell's parameters: sections `world`, `grasp`, `closing`,
-    /// `perception`, `inhand`, `singulation`, and the keys `contact_stop_force_n`, `sense_wait_s` and
-    /// `control_lost_frames`; anything left out keeps its default (see [`DemoConfig`]).
+    /// `perception`, `inhand`, `singulation`, and the keys `contact_stop_force_n`, `sense_wait_s`,
+    /// `control_lost_frames` and `plane_max_extent_m`; anything left out keeps its default (see
+    /// [`DemoConfig`]).
     #[arg(long)]
     config: Option<PathBuf>,
     #[command(flatten)]
@@ -96,7 +97,14 @@ pub struct DemoConfig {
     pub sense_wait_s: f64,
     /// Frames without a contact in a row that end in-hand control as lost.
     pub control_lost_frames: usize,
+    /// A plane (22) is overruled where the fingertips are held farther apart than this, metres
+    /// (`pinch_pipeline::overrule_plane`); `inf` releases every 22, as the paper does.
+    pub plane_max_extent_m: f64,
 }
+
+/// The demo's [`DemoConfig::plane_max_extent_m`]: 2 mm, below the thinnest screw shank
+/// (#4-40, 2.8 mm) and above the 0.0 mm every empty grasp of the stage-7 runs measured.
+pub const DEMO_PLANE_MAX_EXTENT_M: f64 = 0.002;
 
 /// C_y, the deformation the demo holds a grasped object at through in-hand control and the
 /// classification, metres: 8 mm, where the controller's general default is 5 mm. A #10-24 screw
@@ -118,6 +126,7 @@ impl Default for DemoConfig {
             contact_stop_force_n: 8.0,
             sense_wait_s: 0.3,
             control_lost_frames: 1,
+            plane_max_extent_m: DEMO_PLANE_MAX_EXTENT_M,
         }
     }
 }
@@ -158,6 +167,12 @@ impl DemoConfig {
             return Err(format!(
                 "`contact_stop_force_n` must be a positive force in newtons, got {}",
                 self.contact_stop_force_n
+            ));
+        }
+        if self.plane_max_extent_m.is_nan() || self.plane_max_extent_m < 0.0 {
+            return Err(format!(
+                "`plane_max_extent_m` must be a length ≥ 0 in metres (inf: never overrule a plane), got {}",
+                self.plane_max_extent_m
             ));
         }
         if !(self.sense_wait_s.is_finite() && self.sense_wait_s >= 0.0) {
@@ -249,6 +264,7 @@ fn pipeline_config(world: &SimWorld, args: &Args, config: &DemoConfig) -> anyhow
         control_lost_frames: config.control_lost_frames,
         max_detect_frames: 5,
         reject_labels: REJECT_LABELS.to_vec(),
+        plane_max_extent_m: Some(config.plane_max_extent_m).filter(|m| m.is_finite()),
         singulation: singulation(args, config),
         use_both_sensors: !args.one_sensor,
         bins: bins(world),
@@ -310,6 +326,11 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         closing_name(closing(&args, &config).as_ref()),
         singulation(&args, &config).describe()
     );
+    // Runs before the plane rule released every 22 and name nothing, so they resume only with
+    // `plane_max_extent_m = inf`.
+    if config.plane_max_extent_m.is_finite() {
+        configuration.push_str(&format!(" plane-overruled-above={:.1}mm", config.plane_max_extent_m * 1e3));
+    }
     // Runs before the half-turn mean scored single crops and name nothing, so they resume only
     // with `--no-half-turn-average`.
     if classifier.averages_half_turns() {

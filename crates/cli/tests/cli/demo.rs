@@ -198,6 +198,8 @@ fn bad_input_is_refused_before_any_motion() {
         ("[world.gel]\nfriction = -0.5\n", "friction"),
         ("[world]\nactive_margin_m = -0.01\n", "`active_margin_m` must be finite and ≥ 0, got -0.01"),
         ("[singulation]\nopen_by_m = 0.5\n", "singulation: `open_by_m` must be a length in metres"),
+        ("plane_max_extent_m = -0.002\n", "`plane_max_extent_m` must be a length ≥ 0 in metres"),
+        ("plane_max_extent_m = nan\n", "`plane_max_extent_m` must be a length ≥ 0 in metres"),
     ];
     for (text, expected) in refused {
         let config = dir.path().join("cell.toml");
