@@ -67,7 +67,10 @@ pub trait ObjectClassifier: Send {
 /// exceeds `max_extent_m`, something that thick holds the fingertips apart, so 22 cannot be
 /// right; releasing the object is a failure either way, while its next class may be right. In
 /// the two 225-attempt runs of stage 7 (models/README.md), 14 single held objects were named
-/// 22; 6 of them were held more than 2 mm apart, and no empty grasp was (all at 0.0 mm).
+/// 22, 6 of them held more than 2 mm apart; the 12 empty grasps named 22 measured 0.0 mm. An
+/// empty grasp can measure more (five named 21 measured 3.7–9.6 mm, pile objects pressed into
+/// the gels beside the line between them), and one named 22 there is sorted for nothing: a
+/// wasted motion, where the release would not have scored either.
 /// Unchanged where the label is another, the extent or the rule is absent, or the
 /// classifier gives no distribution.
 pub fn overrule_plane(prediction: Prediction, pinch_extent_m: Option<f64>, max_extent_m: Option<f64>) -> Prediction {

@@ -103,7 +103,7 @@ pub struct DemoConfig {
 }
 
 /// The demo's [`DemoConfig::plane_max_extent_m`]: 2 mm, below the thinnest screw shank
-/// (#4-40, 2.8 mm) and above the 0.0 mm every empty grasp of the stage-7 runs measured.
+/// (#4-40, 2.8 mm) and above the 0.0 mm of every empty grasp named 22 in the stage-7 runs.
 pub const DEMO_PLANE_MAX_EXTENT_M: f64 = 0.002;
 
 /// C_y, the deformation the demo holds a grasped object at through in-hand control and the
