@@ -474,6 +474,13 @@ fn print_summary(report: &RunReport, path: &Path) {
         );
     }
     println!("{}", pinch_pipeline::report::comparison_sentence(&report.both_against_right));
+    let overrules = &report.plane_overrules;
+    if overrules.attempts > 0 {
+        println!(
+            "planes (22) overruled by the joints: {} attempts, {} holding one object, {} sorted into its own bin",
+            overrules.attempts, overrules.one_object_held, overrules.succeeded
+        );
+    }
     println!(
         "paper: 88 % (198 of 225) extracted and classified, right or wrong; 12 failed grasps, 12 two screws or a plane"
     );
