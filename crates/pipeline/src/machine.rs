@@ -577,18 +577,19 @@ impl Pipeline {
         let overrule = |p| overrule_plane(p, extent_m, max_extent_m);
         let right_only = overrule(self.classify(std::slice::from_ref(&right_view))?);
         let both = overrule(self.classify(&[right_view, left_view])?);
-        let prediction = if self.config.use_both_sensors { both.clone() } else { right_only.clone() };
+        let acted_on = if self.config.use_both_sensors { &both } else { &right_only };
+        let (label, sorting) = (acted_on.label, sort_reason(acted_on, extent_m));
+        scratch.prediction = Some(acted_on.clone());
         scratch.prediction_right_only = Some(right_only);
         scratch.prediction_both = Some(both);
-        scratch.prediction = Some(prediction.clone());
-        if self.config.reject_labels.contains(&prediction.label) {
-            if self.config.singulation.applies(prediction.label, scratch.singulations) {
-                return go(State::Singulate, format!("label {}: loosening to let all but one fall", prediction.label));
+        if self.config.reject_labels.contains(&label) {
+            if self.config.singulation.applies(label, scratch.singulations) {
+                return go(State::Singulate, format!("label {label}: loosening to let all but one fall"));
             }
-            self.open_and_end(scratch, Outcome::Rejected { label: prediction.label }, State::Classification)?;
-            return go(State::Initial, format!("label {} (two objects or a plane): released", prediction.label));
+            self.open_and_end(scratch, Outcome::Rejected { label }, State::Classification)?;
+            return go(State::Initial, format!("label {label} (two objects or a plane): released"));
         }
-        go(State::Sort, sort_reason(&prediction, scratch.pinch_extent_m))
+        go(State::Sort, sorting)
     }
 
     /// See [`crate::singulation`]: widens the hold by `open_by_m` without rolling the

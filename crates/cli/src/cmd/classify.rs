@@ -39,8 +39,11 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         let rows: Vec<_> = predictions
             .iter()
             .map(|p| {
-                let probabilities: serde_json::Map<_, _> = (0..p.probabilities.len())
-                    .map(|i| (classifier.meta().label(i).to_string(), p.probabilities[i].into()))
+                let probabilities: serde_json::Map<_, _> = p
+                    .probabilities
+                    .iter()
+                    .enumerate()
+                    .map(|(i, &q)| (classifier.meta().label(i).to_string(), q.into()))
                     .collect();
                 serde_json::json!({
                     "cluster": p.cluster,
