@@ -326,8 +326,9 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         closing_name(closing(&args, &config).as_ref()),
         singulation(&args, &config).describe()
     );
-    // Runs before the plane rule released every 22 and name nothing, so they resume only with
-    // `plane_max_extent_m = inf`.
+    // Runs before the plane rule released every 22; their headers name neither the rule nor a
+    // config digest, so this binary does not resume them (`plane_max_extent_m = inf` in a
+    // config file adds a digest).
     if config.plane_max_extent_m.is_finite() {
         configuration.push_str(&format!(" plane-overruled-above={:.1}mm", config.plane_max_extent_m * 1e3));
     }
