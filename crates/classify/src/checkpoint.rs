@@ -92,6 +92,11 @@ impl ModelMeta {
         self.class_labels.get(index).copied().unwrap_or(0)
     }
 
+    /// Class probabilities in the model's class order, keyed by label instead.
+    pub fn by_label(&self, probabilities: &[f32]) -> std::collections::BTreeMap<u8, f32> {
+        probabilities.iter().enumerate().map(|(i, &p)| (self.label(i), p)).collect()
+    }
+
     /// The class index of `label`, if the model has that class.
     pub fn index(&self, label: u8) -> Option<usize> {
         self.class_labels.iter().position(|&l| l == label)

@@ -168,7 +168,10 @@ impl ObjectClassifier for Classifier {
         let probabilities = self.probabilities(crops);
         let mean = mean(&probabilities.iter().map(Vec::as_slice).collect::<Vec<_>>());
         let best = argmax(&mean);
-        let by_label = mean.iter().enumerate().map(|(i, &p)| (self.meta.label(i), p)).collect();
-        Ok(Prediction { label: self.meta.label(best), confidence: mean[best], probabilities: by_label })
+        Ok(Prediction {
+            label: self.meta.label(best),
+            confidence: mean[best],
+            probabilities: self.meta.by_label(&mean),
+        })
     }
 }

@@ -39,18 +39,12 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         let rows: Vec<_> = predictions
             .iter()
             .map(|p| {
-                let probabilities: serde_json::Map<_, _> = p
-                    .probabilities
-                    .iter()
-                    .enumerate()
-                    .map(|(i, &q)| (classifier.meta().label(i).to_string(), q.into()))
-                    .collect();
                 serde_json::json!({
                     "cluster": p.cluster,
                     "label": p.label,
                     "name": label_name(p.label),
                     "confidence": p.confidence,
-                    "probabilities": probabilities,
+                    "probabilities": classifier.meta().by_label(&p.probabilities),
                 })
             })
             .collect();
