@@ -81,12 +81,15 @@ fn bench(c: &mut Criterion) {
         export(std::path::Path::new(&dir), &calib, &frames, &perceptions);
     }
     let mut group = c.benchmark_group("perception");
-    let joining = Perceiver::new(
-        &calib,
-        PerceptionConfig { join_pieces: Some(pinch_tactile::PieceJoin::default()), ..PerceptionConfig::default() },
-    )
-    .unwrap();
-    for (name, full_frame) in [("full_frame_640x640", &perceiver), ("full_frame_640x640_join_pieces", &joining)] {
+    let joining_config =
+        PerceptionConfig { join_pieces: Some(pinch_tactile::PieceJoin::default()), ..PerceptionConfig::default() };
+    let joining = Perceiver::new(&calib, joining_config).unwrap();
+    let measuring = Perceiver::new(&calib, PerceptionConfig { measure_full_region: true, ..joining_config }).unwrap();
+    for (name, full_frame) in [
+        ("full_frame_640x640", &perceiver),
+        ("full_frame_640x640_join_pieces", &joining),
+        ("full_frame_640x640_join_pieces_full_region", &measuring),
+    ] {
         group.bench_function(name, |b| {
             let mut k = 0;
             b.iter(|| {

@@ -64,27 +64,60 @@ pub(crate) fn deformation_depth_m(indices: &[u32], deformation_m: &[f32]) -> f32
 impl Cluster {
     /// Describes the cluster made of `indices` (non-empty).
     pub(crate) fn describe(label: u8, indices: Vec<u32>, input: &ClusterInput<'_>, contact_fraction: f64) -> Self {
+        let shape = Shape::measure(&indices, input);
+        let contact_m = contact_estimate(&indices, input.points_m, contact_fraction);
+        Self {
+            label,
+            point_indices: indices,
+            centroid_m: shape.centroid_m,
+            axes: shape.axes,
+            variances_m2: shape.variances_m2,
+            image: shape.image,
+            contact_m,
+            deformation_depth_m: shape.deformation_depth_m,
+        }
+    }
+
+    /// Measures the centroid, axes, image pose and deformation depth anew over the points
+    /// `indices` of `region` (its whole contact region, [`crate::region`]); the point indices and
+    /// `p_obj` stay. Nothing changes when `indices` is empty.
+    pub(crate) fn measure_region(&mut self, indices: &[u32], region: &ClusterInput<'_>) {
+        if indices.is_empty() {
+            return;
+        }
+        let shape = Shape::measure(indices, region);
+        self.centroid_m = shape.centroid_m;
+        self.axes = shape.axes;
+        self.variances_m2 = shape.variances_m2;
+        self.image = shape.image;
+        self.deformation_depth_m = shape.deformation_depth_m;
+    }
+
+    pub fn point_count(&self) -> usize {
+        self.point_indices.len()
+    }
+}
+
+/// Where a set of points lies and how it spreads: what a cluster reads off its points besides
+/// `p_obj`.
+struct Shape {
+    centroid_m: Point3<f64>,
+    axes: [Vector3<f64>; 3],
+    variances_m2: [f64; 3],
+    image: Option<ImagePose>,
+    deformation_depth_m: f64,
+}
+
+impl Shape {
+    /// The shape of the points `indices` (non-empty) of `input`.
+    fn measure(indices: &[u32], input: &ClusterInput<'_>) -> Self {
         let point = |i: &u32| input.points_m[*i as usize].cast::<f64>();
         let Pca3 { mean, axes, variances_m2 } = pca3(indices.iter().map(point)).expect("a cluster has points");
         let pixel_of = |i: &u32| input.pixels[*i as usize];
         let with_pixel = indices.iter().map(pixel_of).filter(|p| p[0].is_finite() && p[1].is_finite());
         let image = pca2(with_pixel.map(|p| [f64::from(p[0]), f64::from(p[1])])).map(ImagePose::from);
-        let deformation_depth_m = f64::from(deformation_depth_m(&indices, input.deformation_m));
-        let contact_m = contact_estimate(&indices, input.points_m, contact_fraction);
-        Self {
-            label,
-            point_indices: indices,
-            centroid_m: mean,
-            axes,
-            variances_m2,
-            image,
-            contact_m,
-            deformation_depth_m,
-        }
-    }
-
-    pub fn point_count(&self) -> usize {
-        self.point_indices.len()
+        let deformation_depth_m = f64::from(deformation_depth_m(indices, input.deformation_m));
+        Self { centroid_m: mean, axes, variances_m2, image, deformation_depth_m }
     }
 }
 

@@ -10,6 +10,7 @@ pub mod dbscan;
 mod disjoint_sets;
 pub mod pca;
 pub mod perceive;
+pub mod region;
 pub mod saddle;
 pub mod sensor;
 

@@ -9,7 +9,9 @@
 //! parameters, ours are chosen so that a 4 %-sampled undeformed gel is noise while the thinnest
 //! catalogue object (a 0.8 mm wire) is a cluster, and so that contacts 2 mm apart stay apart.
 //! Beyond the paper, [`PerceptionConfig::join_pieces`] joins the clusters that are pieces
-//! of one contact before the four are chosen ([`crate::saddle`]).
+//! of one contact before the four are chosen ([`crate::saddle`]), and
+//! [`PerceptionConfig::measure_full_region`] measures each kept cluster over its whole contact
+//! region at full resolution rather than over its sampled points ([`crate::region`]).
 //!
 //! Sampling is seeded and exact in distribution: each undeformed point is kept independently with
 //! probability `undeformed_fraction`, then a uniform `max_points`-subset of the union is kept.
@@ -27,6 +29,7 @@ pub mod overlay;
 use crate::cluster::{Cluster, ClusterInput, deformation_depth_m};
 use crate::dbscan::{AnchorLabels, DbscanError, DbscanParams, dbscan};
 use crate::pca::pca3;
+use crate::region::{self, DeformedPoints, PixelGrid};
 use crate::saddle::{self, DeformationField, PieceJoin};
 use crate::sensor::{Calibration, DirectionMap, SensorError};
 use nalgebra::{Point3, Vector3};
@@ -72,6 +75,10 @@ pub struct PerceptionConfig {
     /// In TOML an empty `[join_pieces]` table takes the measured rule. A cluster's depth is the
     /// largest δ of its sampled points, the saddle is read off every pixel.
     pub join_pieces: Option<PieceJoin>,
+    /// False (the default, the paper): a cluster's centroid, PCA, image pose and depth are
+    /// measured on its sampled points. True: on its whole contact region at full resolution,
+    /// every deformed input point its deformed pixels reach (beyond the paper; [`crate::region`]).
+    pub measure_full_region: bool,
 }
 
 impl Default for PerceptionConfig {
@@ -85,6 +92,7 @@ impl Default for PerceptionConfig {
             contact_fraction: 0.30,
             seed: 0,
             join_pieces: None,
+            measure_full_region: false,
         }
     }
 }
@@ -295,7 +303,22 @@ impl Perceiver {
             }
             field
         };
-        self.finish(input, candidates.deformed.len(), field)
+        let deformed = || {
+            let (pixels, r0) = (&candidates.deformed, self.reference.r_m());
+            let uv = self.pixel_grid().raster_uv(pixels);
+            DeformedPoints {
+                points_m: pixels.iter().map(|&i| Point3::from(dirs[i as usize].map(|d| d * r[i as usize]))).collect(),
+                pixels: uv.iter().map(|&(u, v)| [u as f32, v as f32]).collect(),
+                cells: uv.iter().map(|&(u, v)| Some(self.pixel_grid().cell(u, v))).collect(),
+                deformation_m: pixels.iter().map(|&i| r0[i as usize] - r[i as usize]).collect(),
+            }
+        };
+        self.finish(input, candidates.deformed.len(), field, deformed)
+    }
+
+    /// The grid the contact regions of `measure_full_region` grow on.
+    fn pixel_grid(&self) -> PixelGrid {
+        PixelGrid::new(self.calibration.width() as usize, self.calibration.height() as usize)
     }
 
     /// An empty field of this sensor's image, on blocks of [`SADDLE_POOL_PX`].
@@ -343,7 +366,13 @@ impl Perceiver {
             }
             field
         };
-        self.finish(input, candidates.deformed.len(), field)
+        let deformed = || DeformedPoints {
+            points_m: candidates.deformed.iter().map(|&i| cloud.points_m[i as usize]).collect(),
+            pixels: candidates.deformed.iter().map(|&i| projected[i as usize].0).collect(),
+            cells: candidates.deformed.iter().map(|&i| self.pixel_grid().cell_at(projected[i as usize].0)).collect(),
+            deformation_m: candidates.deformed.iter().map(|&i| r0[i as usize] - r[i as usize]).collect(),
+        };
+        self.finish(input, candidates.deformed.len(), field, deformed)
     }
 
     /// The pixel (v·width + u) nearest to image coordinates `uv`, if inside the image.
@@ -470,6 +499,7 @@ impl Perceiver {
         input: SampledPoints,
         deformed_count: usize,
         field: impl FnOnce(f32) -> DeformationField,
+        deformed: impl FnOnce() -> DeformedPoints,
     ) -> Result<Perception, PerceptionError> {
         let clustering = dbscan(&input.points, &self.config.dbscan)?;
         let mut members: Vec<Vec<u32>> = vec![Vec::new(); clustering.cluster_count];
@@ -490,7 +520,7 @@ impl Perceiver {
         let cluster_input =
             ClusterInput { points_m: &input.points, pixels: &input.pixels, deformation_m: &input.deformation };
         let mut labels = vec![0u8; input.points.len()];
-        let clusters: Vec<Cluster> = ranked
+        let mut clusters: Vec<Cluster> = ranked
             .iter()
             .enumerate()
             .map(|(rank, &k)| {
@@ -501,6 +531,9 @@ impl Perceiver {
                 Cluster::describe(label, std::mem::take(&mut members[k]), &cluster_input, self.config.contact_fraction)
             })
             .collect();
+        if self.config.measure_full_region && !clusters.is_empty() {
+            self.measure_regions(&mut clusters, &input, &labels, deformed())?;
+        }
         Ok(Perception {
             points_m: input.points,
             source_index: input.source,
@@ -512,6 +545,36 @@ impl Perceiver {
             dbscan_cluster_count: clustering.cluster_count,
             deformed_count,
         })
+    }
+
+    /// Measures each cluster anew over its whole contact region ([`crate::region`]), grown from
+    /// its sampled points that are deformed and the deformed noise points they reach (`labels`:
+    /// each sampled point's cluster label, 0 for none).
+    fn measure_regions(
+        &self,
+        clusters: &mut [Cluster],
+        input: &SampledPoints,
+        labels: &[u8],
+        deformed: DeformedPoints,
+    ) -> Result<(), PerceptionError> {
+        let threshold = self.threshold();
+        let eps_m = self.config.dbscan.eps_m;
+        let adopted = region::adopt_deformed_noise(&input.points, &input.deformation, labels, threshold, eps_m)?;
+        let grid = self.pixel_grid();
+        let seeds: Vec<(u32, u8)> = (0..adopted.len())
+            .filter(|&i| adopted[i] > 0 && input.deformation[i] > threshold)
+            .filter_map(|i| Some((grid.cell_at(input.pixels[i])?, adopted[i])))
+            .collect();
+        let regions = region::grow(grid, &deformed.cells, seeds, clusters.len());
+        let whole = ClusterInput {
+            points_m: &deformed.points_m,
+            pixels: &deformed.pixels,
+            deformation_m: &deformed.deformation_m,
+        };
+        for (cluster, indices) in clusters.iter_mut().zip(&regions) {
+            cluster.measure_region(indices, &whole);
+        }
+        Ok(())
     }
 
     /// Joins the clusters that are pieces of one contact ([`crate::saddle`]); a joined cluster

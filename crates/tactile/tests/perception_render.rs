@@ -32,6 +32,11 @@
 //! and 2028, which no choice saw: 497 and 497 of 500 (99.4 %; DBSCAN alone 326 and 337), 99.7 %
 //! and 99.9 % of the centroids within 0.5 mm, long axis within 1.4°. The assertions below are
 //! floors under these figures; with `PINCH_PRESSES=500` the joined floor is the issue's 99 %.
+//! Measured besides over each cluster's whole contact region (`PerceptionConfig::
+//! measure_full_region`, `pinch_tactile::region`), the joined clusters place 99.92 %, 99.92 %,
+//! 99.84 %, 100 % and 100 % of the centroids of seeds 2024–2028 within 0.5 mm (6208 of 6212, against
+//! 6196 on the sampled points), long axis within 0.45°; the four left are pieces whose every
+//! sampled point was noise, farther than eps from their cluster, and seed 2025's case 271 below.
 //! The report lists every joined centroid off by more than 0.5 mm with its scene. Seed 2025's
 //! 4.09 mm (case 271, objects [8, 5, 11, 10]) is no join at all: the #10-24 screw touches in two
 //! pieces 8 mm apart (its head's rim, 35 sampled points, and its tip, 67) with no col between
@@ -64,6 +69,11 @@ const MIN_RIGHT_COUNT_ONE_PIECE: f64 = 0.9;
 const MIN_RIGHT_COUNT_JOINED: f64 = 0.99;
 /// Fraction of those scenes' objects whose centroid lies within 0.5 mm of the truth.
 const MIN_WITHIN_HALF_MM_JOINED: f64 = 0.98;
+/// The same, joined and with each cluster measured over its whole contact region.
+const MIN_WITHIN_HALF_MM_MEASURED: f64 = 0.995;
+/// The largest centroid error measured over the whole contact region (seen: 0.68 mm at most, a
+/// piece whose sampled points were all noise).
+const MAX_CENTROID_ERROR_MEASURED_MM: f64 = 1.0;
 /// Fraction of correctly counted objects whose centroid must lie within 0.5 mm of the truth.
 const MIN_WITHIN_HALF_MM: f64 = 0.8;
 /// The same over the objects whose deformed region is one piece.
@@ -237,6 +247,8 @@ struct CaseOutcome {
     single_elongated: bool,
     paper: Judged,
     joined: Judged,
+    /// Joined, and each cluster measured over its whole contact region (`measure_full_region`).
+    measured: Judged,
 }
 
 /// Scene `case` (its own seeded random stream, so that cases run in parallel and still give the
@@ -244,11 +256,11 @@ struct CaseOutcome {
 fn run_case(
     calib: &Calibration,
     map: &DirectionMap,
-    perceivers: [&Perceiver; 2],
+    perceivers: [&Perceiver; 3],
     seed: u64,
     case: usize,
 ) -> CaseOutcome {
-    let [perceiver, joining] = perceivers;
+    let [perceiver, joining, measuring] = perceivers;
     let config = perceiver.config();
     let count = 1 + case % 4;
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
@@ -275,6 +287,7 @@ fn run_case(
         Truth { scene: &scene, map, owner: &owner, pieces: &pieces, single_elongated: outcome.single_elongated };
     outcome.paper = truth.judge(&p, case);
     outcome.joined = truth.judge(&joining.perceive_depth(&scene.render.depth).unwrap(), case);
+    outcome.measured = truth.judge(&measuring.perceive_depth(&scene.render.depth).unwrap(), case);
     outcome
 }
 
@@ -363,14 +376,17 @@ fn rendered_presses_are_counted_located_and_oriented() {
     let perceiver = Perceiver::new(&calib, PerceptionConfig::default()).unwrap();
     let joining_config = PerceptionConfig { join_pieces: Some(PieceJoin::default()), ..PerceptionConfig::default() };
     let joining = Perceiver::new(&calib, joining_config).unwrap();
+    let measuring = Perceiver::new(&calib, PerceptionConfig { measure_full_region: true, ..joining_config }).unwrap();
     let cases: usize = std::env::var("PINCH_PRESSES").ok().and_then(|s| s.parse().ok()).unwrap_or(100);
     let seed: u64 = std::env::var("PINCH_PRESS_SEED").ok().and_then(|s| s.parse().ok()).unwrap_or(2024);
     let chosen = chosen_cases();
     let report_only = chosen.is_some();
     let case_numbers: Vec<usize> = chosen.unwrap_or_else(|| (0..cases).collect());
     let cases = case_numbers.len();
-    let outcomes: Vec<CaseOutcome> =
-        case_numbers.into_par_iter().map(|case| run_case(&calib, &map, [&perceiver, &joining], seed, case)).collect();
+    let outcomes: Vec<CaseOutcome> = case_numbers
+        .into_par_iter()
+        .map(|case| run_case(&calib, &map, [&perceiver, &joining, &measuring], seed, case))
+        .collect();
     let tally = |f: fn(&CaseOutcome) -> bool| outcomes.iter().filter(|o| f(o)).count();
     let right_count = tally(|o| o.paper.right_count());
     let one_piece_scenes = tally(|o| o.one_piece);
@@ -383,7 +399,11 @@ fn rendered_presses_are_counted_located_and_oriented() {
     let axis_errors_deg: Vec<(u8, f64)> =
         outcomes.iter().flat_map(|o| o.paper.axis_errors_deg.iter().copied()).collect();
     errors_mm.sort_by(f64::total_cmp);
-    let quantile = |q: f64| errors_mm[((q * (errors_mm.len() - 1) as f64).round() as usize).min(errors_mm.len() - 1)];
+    // NaN when no scene was counted right (a `PINCH_PRESS_CASES` choice of misses).
+    let quantile = |q: f64| {
+        let last = errors_mm.len().saturating_sub(1);
+        errors_mm.get(((q * last as f64).round() as usize).min(last)).copied().unwrap_or(f64::NAN)
+    };
     let within_half = |errors: &[f64]| errors.iter().filter(|&&e| e <= 0.5).count() as f64 / errors.len().max(1) as f64;
     let (within_half_mm, one_piece_within_half_mm) = (within_half(&errors_mm), within_half(&one_piece_errors_mm));
     let smooth_axis =
@@ -419,11 +439,26 @@ fn rendered_presses_are_counted_located_and_oriented() {
         joined_errors_mm.len(),
         joined_axis_deg.len()
     );
+    let measured_errors_mm: Vec<f64> =
+        outcomes.iter().flat_map(|o| &o.measured.centroid_errors_mm).map(|e| e.0).collect();
+    let measured_within_half_mm = within_half(&measured_errors_mm);
+    let measured_max_mm = measured_errors_mm.iter().copied().fold(0.0, f64::max);
+    let measured_axis_max_deg =
+        outcomes.iter().flat_map(|o| o.measured.axis_errors_deg.iter().map(|a| a.1)).fold(0.0, f64::max);
+    eprintln!(
+        "joined and measured over the whole contact region (measure_full_region): {:.2} % of {} centroids within 0.5 mm \
+         (max {measured_max_mm:.3} mm), long-axis error max {measured_axis_max_deg:.2}°",
+        100.0 * measured_within_half_mm,
+        measured_errors_mm.len()
+    );
     for f in outcomes.iter().filter_map(|o| o.joined.failure.as_ref()) {
         eprintln!("  wrong count, joined: {f}");
     }
     for f in outcomes.iter().flat_map(|o| &o.joined.far_centroids) {
         eprintln!("  centroid off, joined: {f}");
+    }
+    for f in outcomes.iter().flat_map(|o| &o.measured.far_centroids) {
+        eprintln!("  centroid off, joined and measured over the whole region: {f}");
     }
     for f in outcomes.iter().filter_map(|o| o.paper.failure.as_ref()) {
         eprintln!("  wrong count: {f}");
@@ -454,6 +489,19 @@ fn rendered_presses_are_counted_located_and_oriented() {
         joined_within_half_mm >= MIN_WITHIN_HALF_MM_JOINED,
         "{:.1} % of centroids within 0.5 mm with the pieces joined",
         100.0 * joined_within_half_mm
+    );
+    assert!(
+        measured_within_half_mm >= MIN_WITHIN_HALF_MM_MEASURED,
+        "{:.2} % of centroids within 0.5 mm measured over the whole contact region",
+        100.0 * measured_within_half_mm
+    );
+    assert!(
+        measured_max_mm <= MAX_CENTROID_ERROR_MEASURED_MM,
+        "a centroid measured over the whole contact region is {measured_max_mm:.3} mm off"
+    );
+    assert!(
+        measured_axis_max_deg <= MAX_AXIS_ERROR_DEG,
+        "measured: long axis off by up to {measured_axis_max_deg:.2}°"
     );
     let one_piece_rate = right_one_piece as f64 / one_piece_scenes.max(1) as f64;
     assert!(one_piece_rate >= MIN_RIGHT_COUNT_ONE_PIECE, "{right_one_piece}/{one_piece_scenes} one-piece scenes");

@@ -75,6 +75,35 @@ fn depth_png_gives_one_contact_and_writes_the_pictures() {
 }
 
 #[test]
+fn a_config_can_measure_each_contact_over_its_whole_region() {
+    let dir = tempfile::tempdir().unwrap();
+    let calib = Calibration::densetact_default();
+    let depth = pressed_depth(&calib);
+    let png = dir.path().join("depth.png");
+    sensor::write_depth_png_um(&png, &depth).unwrap();
+    let config = dir.path().join("whole.toml");
+    std::fs::write(
+        &config,
+        "undeformed_fraction = 0.0\nmax_points = 600\nmeasure_full_region = true\n[dbscan]\neps_m = 0.0015\nmin_samples = 5\n",
+    )
+    .unwrap();
+    let report = json_of(&pinch(&["perceive", "--depth", path_str(&png), "--config", path_str(&config), "--json"]));
+    let clusters = report["clusters"].as_array().unwrap();
+    assert_eq!(clusters.len(), 1, "{report}");
+    // Every pressed pixel, as the PNG's micrometres give it back.
+    let read = sensor::read_depth_png_um(&png).unwrap();
+    let map = calib.direction_map();
+    let pressed: Vec<nalgebra::Vector3<f64>> = (0..read.r_m().len())
+        .filter(|&i| read.r_m()[i] < 0.0125)
+        .filter_map(|i| map.at_index(i).map(|d| (d * read.r_m()[i]).cast::<f64>()))
+        .collect();
+    let mean = pressed.iter().sum::<nalgebra::Vector3<f64>>() / pressed.len() as f64;
+    let centroid: Vec<f64> = serde_json::from_value(clusters[0]["centroid_m"].clone()).unwrap();
+    let error_m = (nalgebra::Vector3::new(centroid[0], centroid[1], centroid[2]) - mean).norm();
+    assert!(error_m < 1e-6, "centroid {centroid:?} against the mean of the {} pressed pixels {mean}", pressed.len());
+}
+
+#[test]
 fn clouds_in_metres_and_millimetres_agree() {
     let dir = tempfile::tempdir().unwrap();
     let calib = Calibration::densetact_default();

@@ -409,3 +409,77 @@ fn the_saddle_option_joins_pieces_pressed_together_and_keeps_objects_apart() {
     let err = PerceptionConfig::from_toml_str("[join_pieces]\nratio = 0.4\n", "test").unwrap_err();
     assert!(err.to_string().contains("unknown field `ratio`"), "{err}");
 }
+
+/// The deformed pixels of `depth` as points, with the largest δ among them.
+fn deformed_pixels(c: &Calibration, depth: &RadialDepth) -> (Vec<Vector3<f64>>, f64) {
+    let map = c.direction_map();
+    let reference = c.reference_depth();
+    let mut deepest = 0.0f64;
+    let points = (0..depth.r_m().len())
+        .filter_map(|i| {
+            let (r, r0) = (depth.r_m()[i], reference.r_m()[i]);
+            let d = map.at_index(i)?;
+            (r0 - r > 0.003).then(|| {
+                deepest = deepest.max(f64::from(r0 - r));
+                (d * r).cast::<f64>()
+            })
+        })
+        .collect();
+    (points, deepest)
+}
+
+#[test]
+fn measuring_the_full_region_averages_every_deformed_pixel_of_a_sparse_cluster() {
+    let c = calib();
+    // A dent along an arc that deepens from 4 to 6 mm towards one end, so that where the cluster's few sampled
+    // points fall matters; 400 points of a frame with thousands of deformed pixels.
+    let mut depth = press(&c, &[Indent { a: dir(10.0, 0.0), b: dir(40.0, 0.0), half_width_rad: 0.06, depth_m: 0.004 }]);
+    let map = c.direction_map();
+    for (i, r) in depth.r_m_mut().iter_mut().enumerate() {
+        if let Some(d) = map.at_index(i)
+            && *r < 0.0125
+        {
+            *r -= 0.002 * ((d.x - 0.17) / 0.47).clamp(0.0, 1.0);
+        }
+    }
+    let sparse = PerceptionConfig {
+        undeformed_fraction: 0.0,
+        max_points: 800,
+        dbscan: DbscanParams { eps_m: 0.0015, min_samples: 5 },
+        ..Default::default()
+    };
+    let sampled = perceive(&depth, &c, &sparse).unwrap();
+    let whole = perceive(&depth, &c, &PerceptionConfig { measure_full_region: true, ..sparse }).unwrap();
+    assert_eq!((sampled.clusters.len(), whole.clusters.len()), (1, 1));
+    let (points, deepest) = deformed_pixels(&c, &depth);
+    let mean = points.iter().sum::<Vector3<f64>>() / points.len() as f64;
+    let (k, s) = (&whole.clusters[0], &sampled.clusters[0]);
+    assert!((k.centroid_m.coords - mean).norm() < 1e-7, "{} vs {mean}", k.centroid_m);
+    assert!((s.centroid_m.coords - mean).norm() > 1e-5, "the sample alone should miss the exact mean");
+    assert!((k.deformation_depth_m - deepest).abs() < 1e-7 && k.deformation_depth_m >= s.deformation_depth_m);
+    // What stays on the sampled points: the members and p_obj.
+    assert_eq!(k.point_indices, s.point_indices);
+    assert_eq!(k.contact_m, s.contact_m);
+    // A cloud of every pixel projects back onto the same grid and grows the same region.
+    let (cloud, _) = crate::sensor::depth_to_cloud(&c.direction_map(), &depth).unwrap();
+    let from_cloud = perceive_cloud(&cloud, &c, &PerceptionConfig { measure_full_region: true, ..sparse }).unwrap();
+    assert_eq!(from_cloud.clusters.len(), 1);
+    assert!((from_cloud.clusters[0].centroid_m.coords - mean).norm() < 1e-6, "{}", from_cloud.clusters[0].centroid_m);
+}
+
+#[test]
+fn measuring_the_full_region_keeps_the_clusters_and_an_undeformed_frame_empty() {
+    let c = calib();
+    let whole = PerceptionConfig { measure_full_region: true, ..Default::default() };
+    assert!(perceive(&c.reference_depth(), &c, &whole).unwrap().clusters.is_empty());
+    let indents: Vec<Indent> = (0..3).map(|k| disc(dir(30.0, 120.0 * k as f64), 8.0)).collect();
+    let depth = press(&c, &indents);
+    let p = perceive(&depth, &c, &whole).unwrap();
+    let q = perceive(&depth, &c, &PerceptionConfig::default()).unwrap();
+    assert_eq!(p.clusters.len(), 3);
+    for (a, b) in p.clusters.iter().zip(&q.clusters) {
+        assert_eq!(a.point_indices, b.point_indices);
+        assert!((a.centroid_m - b.centroid_m).norm() < 2e-4);
+        assert!(axis_angle_rad(&a.centroid_m.coords, &b.centroid_m.coords) < 0.02);
+    }
+}

@@ -1,0 +1,227 @@
+//! Measuring a contact over its whole region at full resolution, an option beyond the paper
+//! ([`crate::PerceptionConfig::measure_full_region`]).
+//!
+//! The paper's perception (§III-B) describes each cluster by the points DBSCAN ran on: every
+//! point deformed beyond the threshold and 4 % of the rest, truncated at random to 5000. With
+//! three or four objects pressed 4–5 mm into a 640 × 640 frame, the deformed pixels number 50 000
+//! and more, so a cluster keeps one in ten or fewer of them. Where a contact is thin (a wire, the
+//! bearing rim of a screw head) that sample is too sparse for DBSCAN's density, up to a third of
+//! a piece's sampled points fall out as noise, and the centroid moves towards what is left: by up
+//! to 1.03 mm in the rendered scenes of `tests/perception_render.rs`, whose ground truth is the
+//! centroid of an object's deformed pixels.
+//!
+//! With the option, each kept cluster claims every deformed input point whose pixel is joined
+//! through deformed pixels (4-neighbours on the sensor's pixel grid) to one of its seeds: its own
+//! deformed points, and the deformed noise points it reaches in steps of at most eps through
+//! other such points (DBSCAN's border rule carried on through the noise, for the fragments of a
+//! thin or thinly sampled contact, such as a thread's crests, whose sampled points were too
+//! sparse to be core; the undeformed noise, 4 % of the gel, carries nothing). That is its contact region, the
+//! connected components of the thresholded image that DBSCAN's cluster stands for. All clusters
+//! grow at once, breadth first, so a region that two of them reach is split where their fronts
+//! meet, and a piece of noise farther than eps from every cluster stays unclaimed. The cluster's centroid, PCA
+//! axes, image pose and deformation depth are then measured over that region; its point indices
+//! and the contact estimate `p_obj` stay on the sampled points, as the paper defines them (the
+//! least deformed 30 % of the cluster, which take in the undeformed points DBSCAN added at its
+//! rim). A point cloud reaches the grid through the pixels its points project to: a sparse cloud
+//! leaves holes in the grid and so grows less.
+
+use crate::dbscan::{AnchorLabels, DbscanError};
+use nalgebra::Point3;
+
+/// Grid value of a deformed pixel that no cluster has claimed.
+const UNCLAIMED: u16 = u16::MAX;
+
+/// The sensor's pixel grid with a frame one pixel wide that is never deformed, so that every
+/// pixel of the image has four neighbours without a bounds check.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct PixelGrid {
+    width: usize,
+    height: usize,
+}
+
+impl PixelGrid {
+    pub fn new(width: usize, height: usize) -> Self {
+        Self { width, height }
+    }
+
+    fn stride(&self) -> usize {
+        self.width + 2
+    }
+
+    /// The cell of pixel (u, v), which must lie in the image.
+    pub fn cell(&self, u: usize, v: usize) -> u32 {
+        ((v + 1) * self.stride() + u + 1) as u32
+    }
+
+    /// The cell of the pixel nearest to image coordinates (u, v), if inside the image.
+    pub fn cell_at(&self, [u, v]: [f32; 2]) -> Option<u32> {
+        let (u, v) = (u.round(), v.round());
+        let inside = u >= 0.0 && v >= 0.0 && u < self.width as f32 && v < self.height as f32;
+        inside.then(|| self.cell(u as usize, v as usize))
+    }
+
+    /// (u, v) of each row-major pixel index of this grid's image, dividing only where the row
+    /// changes (ascending indices, as a frame's scan gives them, change it once a row).
+    pub fn raster_uv(&self, pixels: &[u32]) -> Vec<(usize, usize)> {
+        let width = self.width;
+        let mut v = 0;
+        pixels
+            .iter()
+            .map(|&i| {
+                let i = i as usize;
+                if !(v * width..(v + 1) * width).contains(&i) {
+                    v = i / width;
+                }
+                (i - v * width, v)
+            })
+            .collect()
+    }
+}
+
+/// Every deformed point of a perception's input (all of them, before sampling).
+pub(crate) struct DeformedPoints {
+    pub points_m: Vec<Point3<f32>>,
+    /// Image coordinates (u, v) per point; NaN where it has none.
+    pub pixels: Vec<[f32; 2]>,
+    /// The grid cell ([`PixelGrid::cell`]) of each point, if it lies in the image.
+    pub cells: Vec<Option<u32>>,
+    pub deformation_m: Vec<f32>,
+}
+
+/// The cluster label of each sampled point (`labels`, 0 for noise), with the deformed noise points
+/// (δ above `threshold_m`) adopted by the clusters they reach: a noise point within `eps_m` of a
+/// cluster's point, or of a noise point adopted before it, takes that point's label (the lowest,
+/// where several are within reach at once).
+pub(crate) fn adopt_deformed_noise(
+    points_m: &[Point3<f32>],
+    deformation_m: &[f32],
+    labels: &[u8],
+    threshold_m: f32,
+    eps_m: f64,
+) -> Result<Vec<u8>, DbscanError> {
+    let mut adopted = labels.to_vec();
+    let mut unclaimed: Vec<usize> =
+        (0..labels.len()).filter(|&i| labels[i] == 0 && deformation_m[i] > threshold_m).collect();
+    // Only the points labelled in the last round can reach a point that earlier ones did not.
+    let mut frontier: Vec<usize> = (0..labels.len()).filter(|&i| labels[i] > 0).collect();
+    let mut rows = Vec::new();
+    while !unclaimed.is_empty() {
+        let anchors: Vec<Point3<f32>> = frontier.iter().map(|&i| points_m[i]).collect();
+        let anchor_labels: Vec<u8> = frontier.iter().map(|&i| adopted[i]).collect();
+        let Some(near) = AnchorLabels::new(&anchors, &anchor_labels, eps_m)? else { break };
+        let reached: Vec<(usize, u8)> = unclaimed
+            .iter()
+            .map(|&i| (i, near.label_near(&points_m[i], &mut rows)))
+            .filter(|&(_, label)| label > 0)
+            .collect();
+        for &(i, label) in &reached {
+            adopted[i] = label;
+        }
+        unclaimed.retain(|&i| adopted[i] == 0);
+        frontier = reached.into_iter().map(|(i, _)| i).collect();
+    }
+    Ok(adopted)
+}
+
+/// Grows the contact regions of clusters `1..=cluster_count` over the deformed cells of `grid`,
+/// from `seeds` (cell, label); returns, per cluster, the indices into `cells` (one per deformed
+/// point) of the points its region claims, ascending. Seeds on cells that no deformed point
+/// covers are ignored.
+pub(crate) fn grow(
+    grid: PixelGrid,
+    cells: &[Option<u32>],
+    seeds: impl IntoIterator<Item = (u32, u8)>,
+    cluster_count: usize,
+) -> Vec<Vec<u32>> {
+    let stride = grid.stride();
+    let mut state = vec![0u16; stride * (grid.height + 2)];
+    for &cell in cells.iter().flatten() {
+        state[cell as usize] = UNCLAIMED;
+    }
+    // Every seed enters before any cell is expanded, so the growth goes in rings of equal
+    // distance from all clusters at once.
+    let mut queue: Vec<u32> = Vec::new();
+    for (cell, label) in seeds {
+        let at = &mut state[cell as usize];
+        if *at == UNCLAIMED {
+            *at = u16::from(label);
+            queue.push(cell);
+        }
+    }
+    let mut head = 0;
+    while let Some(&cell) = queue.get(head) {
+        head += 1;
+        let c = cell as usize;
+        // The frame is never deformed, so these four stay inside the grid.
+        for n in [c - 1, c + 1, c - stride, c + stride] {
+            if state[n] == UNCLAIMED {
+                state[n] = state[c];
+                queue.push(n as u32);
+            }
+        }
+    }
+    let mut regions = vec![Vec::new(); cluster_count];
+    for (index, cell) in cells.iter().enumerate() {
+        let label = usize::from(cell.map_or(0, |c| state[c as usize]));
+        if (1..=cluster_count).contains(&label) {
+            regions[label - 1].push(index as u32);
+        }
+    }
+    regions
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn deformed_noise_is_adopted_along_a_chain_and_undeformed_noise_is_not() {
+        // Along x, 0.8 mm apart: a cluster point, three deformed noise points, an undeformed one,
+        // and a deformed one 0.8 mm beyond it (reachable only through the undeformed point).
+        let points: Vec<Point3<f32>> = (0..6).map(|k| Point3::new(0.0008 * k as f32, 0.0, 0.0)).collect();
+        let deformation = [0.004, 0.004, 0.004, 0.004, 0.0, 0.004];
+        let adopted = adopt_deformed_noise(&points, &deformation, &[2, 0, 0, 0, 0, 0], 0.003, 0.001).unwrap();
+        assert_eq!(adopted, vec![2, 2, 2, 2, 0, 0]);
+        let none = adopt_deformed_noise(&points, &deformation, &[0; 6], 0.003, 0.001).unwrap();
+        assert_eq!(none, vec![0; 6]);
+    }
+
+    const GRID: PixelGrid = PixelGrid { width: 6, height: 3 };
+
+    /// The cells of a 6 × 3 image deformed where `#`.
+    fn cells(rows: [&str; 3]) -> Vec<Option<u32>> {
+        let pixels = rows.iter().flat_map(|r| r.chars()).enumerate();
+        pixels.filter(|(_, c)| *c == '#').map(|(i, _)| Some(GRID.cell(i % 6, i / 6))).collect()
+    }
+
+    #[test]
+    fn raster_coordinates_come_right_in_any_order() {
+        assert_eq!(GRID.raster_uv(&[0, 5, 6, 17, 3]), vec![(0, 0), (5, 0), (0, 1), (5, 2), (3, 0)]);
+        assert_eq!(GRID.cell_at([5.2, 2.4]), Some(GRID.cell(5, 2)));
+        assert_eq!(GRID.cell_at([5.6, 0.0]), None);
+        assert_eq!(GRID.cell_at([f32::NAN, 0.0]), None);
+    }
+
+    #[test]
+    fn a_seed_claims_its_connected_deformed_pixels_only() {
+        let deformed = cells(["##..#.", "#...#.", "......"]);
+        // One seed at pixel (0, 0): it reaches (1, 0) and (0, 1), not the column at u = 4.
+        let regions = grow(GRID, &deformed, [(GRID.cell(0, 0), 1)], 1);
+        assert_eq!(regions, vec![vec![0, 1, 3]]);
+    }
+
+    #[test]
+    fn two_clusters_split_a_shared_region_where_their_fronts_meet() {
+        let deformed = cells(["######", "......", "......"]);
+        let regions = grow(GRID, &deformed, [(GRID.cell(0, 0), 1), (GRID.cell(5, 0), 2)], 2);
+        assert_eq!(regions, vec![vec![0, 1, 2], vec![3, 4, 5]]);
+    }
+
+    #[test]
+    fn seeds_off_the_deformed_pixels_and_points_off_the_grid_are_ignored() {
+        let mut deformed = cells(["#.....", "......", ".....#"]);
+        deformed.push(None);
+        let regions = grow(GRID, &deformed, [(GRID.cell(1, 1), 1), (GRID.cell(5, 2), 2)], 2);
+        assert_eq!(regions, vec![vec![], vec![1]]);
+    }
+}
