@@ -77,7 +77,9 @@ pub struct PerceptionConfig {
     pub join_pieces: Option<PieceJoin>,
     /// False (the default, the paper): a cluster's centroid, PCA, image pose and depth are
     /// measured on its sampled points. True: on its whole contact region at full resolution,
-    /// every deformed input point its deformed pixels reach (beyond the paper; [`crate::region`]).
+    /// every deformed input point joined through deformed pixels to its deformed points or to
+    /// the deformed noise near them (beyond the paper; [`crate::region`]). Its point indices and
+    /// `p_obj` stay the sampled ones.
     pub measure_full_region: bool,
 }
 
@@ -532,7 +534,11 @@ impl Perceiver {
             })
             .collect();
         if self.config.measure_full_region && !clusters.is_empty() {
-            self.measure_regions(&mut clusters, &input, &labels, deformed())?;
+            // What the cap left out holds its own pixels, so that no kept cluster grows into them.
+            let beyond_cap: Vec<u32> = members.concat();
+            let noise: Vec<bool> = clustering.labels.iter().map(Option::is_none).collect();
+            let known = KnownPoints { labels: &labels, noise: &noise, beyond_cap: &beyond_cap };
+            self.measure_regions(&mut clusters, &input, known, deformed())?;
         }
         Ok(Perception {
             points_m: input.points,
@@ -548,22 +554,27 @@ impl Perceiver {
     }
 
     /// Measures each cluster anew over its whole contact region ([`crate::region`]), grown from
-    /// its sampled points that are deformed and the deformed noise points they reach (`labels`:
-    /// each sampled point's cluster label, 0 for none).
+    /// its sampled points that are deformed and the deformed DBSCAN noise they reach, against the
+    /// growth of the clusters beyond the cap.
     fn measure_regions(
         &self,
         clusters: &mut [Cluster],
         input: &SampledPoints,
-        labels: &[u8],
+        known: KnownPoints<'_>,
         deformed: DeformedPoints,
     ) -> Result<(), PerceptionError> {
         let threshold = self.threshold();
         let eps_m = self.config.dbscan.eps_m;
-        let adopted = region::adopt_deformed_noise(&input.points, &input.deformation, labels, threshold, eps_m)?;
+        let adoptable: Vec<bool> =
+            (0..known.noise.len()).map(|i| known.noise[i] && input.deformation[i] > threshold).collect();
+        let adopted = region::adopt_noise(&input.points, known.labels, &adoptable, eps_m)?;
         let grid = self.pixel_grid();
-        let seeds: Vec<(u32, u8)> = (0..adopted.len())
-            .filter(|&i| adopted[i] > 0 && input.deformation[i] > threshold)
-            .filter_map(|i| Some((grid.cell_at(input.pixels[i])?, adopted[i])))
+        let beyond_cap = clusters.len() as u16 + 1;
+        let labelled = (0..adopted.len()).filter(|&i| adopted[i] > 0).map(|i| (i, u16::from(adopted[i])));
+        let seeds: Vec<(u32, u16)> = labelled
+            .chain(known.beyond_cap.iter().map(|&i| (i as usize, beyond_cap)))
+            .filter(|&(i, _)| input.deformation[i] > threshold)
+            .filter_map(|(i, label)| Some((grid.cell_at(input.pixels[i])?, label)))
             .collect();
         let regions = region::grow(grid, &deformed.cells, seeds, clusters.len());
         let whole = ClusterInput {
@@ -628,6 +639,16 @@ impl Perceiver {
         joined.iter_mut().for_each(|points| points.sort_unstable());
         joined
     }
+}
+
+/// What clustering made of each sampled point, for [`Perceiver::measure_regions`].
+struct KnownPoints<'a> {
+    /// The kept cluster's label, 0 for none.
+    labels: &'a [u8],
+    /// Whether DBSCAN left the point as noise.
+    noise: &'a [bool],
+    /// The points of the clusters beyond `max_clusters`.
+    beyond_cap: &'a [u32],
 }
 
 /// The sampled points and their per-point data, before DBSCAN.

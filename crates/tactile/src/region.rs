@@ -12,13 +12,14 @@
 //!
 //! With the option, each kept cluster claims every deformed input point whose pixel is joined
 //! through deformed pixels (4-neighbours on the sensor's pixel grid) to one of its seeds: its own
-//! deformed points, and the deformed noise points it reaches in steps of at most eps through
-//! other such points (DBSCAN's border rule carried on through the noise, for the fragments of a
-//! thin or thinly sampled contact, such as a thread's crests, whose sampled points were too
-//! sparse to be core; the undeformed noise, 4 % of the gel, carries nothing). That is its contact region, the
+//! deformed points, and the deformed DBSCAN noise it reaches in steps of at most eps through other
+//! such points (DBSCAN's border rule carried on through the noise, for the fragments of a thin or
+//! thinly sampled contact, such as a thread's crests, whose sampled points were too sparse to be
+//! core; the undeformed noise, 4 % of the gel, carries nothing). That is its contact region, the
 //! connected components of the thresholded image that DBSCAN's cluster stands for. All clusters
 //! grow at once, breadth first, so a region that two of them reach is split where their fronts
-//! meet, and a piece of noise farther than eps from every cluster stays unclaimed. The cluster's centroid, PCA
+//! meet; the clusters beyond the cap grow too, so that no kept cluster takes their pixels; and a
+//! piece of noise farther than eps from every cluster stays unclaimed. The cluster's centroid, PCA
 //! axes, image pose and deformation depth are then measured over that region; its point indices
 //! and the contact estimate `p_obj` stay on the sampled points, as the paper defines them (the
 //! least deformed 30 % of the cluster, which take in the undeformed points DBSCAN added at its
@@ -88,20 +89,18 @@ pub(crate) struct DeformedPoints {
     pub deformation_m: Vec<f32>,
 }
 
-/// The cluster label of each sampled point (`labels`, 0 for noise), with the deformed noise points
-/// (δ above `threshold_m`) adopted by the clusters they reach: a noise point within `eps_m` of a
-/// cluster's point, or of a noise point adopted before it, takes that point's label (the lowest,
-/// where several are within reach at once).
-pub(crate) fn adopt_deformed_noise(
+/// The cluster label of each sampled point (`labels`, 0 for none), with the `adoptable` points
+/// adopted by the clusters they reach: an adoptable point within `eps_m` of a cluster's point, or
+/// of an adoptable point adopted before it, takes that point's label (the lowest, where several
+/// are within reach at once).
+pub(crate) fn adopt_noise(
     points_m: &[Point3<f32>],
-    deformation_m: &[f32],
     labels: &[u8],
-    threshold_m: f32,
+    adoptable: &[bool],
     eps_m: f64,
 ) -> Result<Vec<u8>, DbscanError> {
     let mut adopted = labels.to_vec();
-    let mut unclaimed: Vec<usize> =
-        (0..labels.len()).filter(|&i| labels[i] == 0 && deformation_m[i] > threshold_m).collect();
+    let mut unclaimed: Vec<usize> = (0..labels.len()).filter(|&i| labels[i] == 0 && adoptable[i]).collect();
     // Only the points labelled in the last round can reach a point that earlier ones did not.
     let mut frontier: Vec<usize> = (0..labels.len()).filter(|&i| labels[i] > 0).collect();
     let mut rows = Vec::new();
@@ -126,11 +125,11 @@ pub(crate) fn adopt_deformed_noise(
 /// Grows the contact regions of clusters `1..=cluster_count` over the deformed cells of `grid`,
 /// from `seeds` (cell, label); returns, per cluster, the indices into `cells` (one per deformed
 /// point) of the points its region claims, ascending. Seeds on cells that no deformed point
-/// covers are ignored.
+/// covers are ignored; seeds labelled above `cluster_count` grow regions that are not returned.
 pub(crate) fn grow(
     grid: PixelGrid,
     cells: &[Option<u32>],
-    seeds: impl IntoIterator<Item = (u32, u8)>,
+    seeds: impl IntoIterator<Item = (u32, u16)>,
     cluster_count: usize,
 ) -> Vec<Vec<u32>> {
     let stride = grid.stride();
@@ -144,7 +143,7 @@ pub(crate) fn grow(
     for (cell, label) in seeds {
         let at = &mut state[cell as usize];
         if *at == UNCLAIMED {
-            *at = u16::from(label);
+            *at = label;
             queue.push(cell);
         }
     }
@@ -175,14 +174,14 @@ mod tests {
     use super::*;
 
     #[test]
-    fn deformed_noise_is_adopted_along_a_chain_and_undeformed_noise_is_not() {
-        // Along x, 0.8 mm apart: a cluster point, three deformed noise points, an undeformed one,
-        // and a deformed one 0.8 mm beyond it (reachable only through the undeformed point).
+    fn noise_is_adopted_along_a_chain_of_adoptable_points_only() {
+        // Along x, 0.8 mm apart: a cluster point, three adoptable noise points, one that is not
+        // (undeformed), and an adoptable one beyond it, reachable only through that one.
         let points: Vec<Point3<f32>> = (0..6).map(|k| Point3::new(0.0008 * k as f32, 0.0, 0.0)).collect();
-        let deformation = [0.004, 0.004, 0.004, 0.004, 0.0, 0.004];
-        let adopted = adopt_deformed_noise(&points, &deformation, &[2, 0, 0, 0, 0, 0], 0.003, 0.001).unwrap();
+        let adoptable = [false, true, true, true, false, true];
+        let adopted = adopt_noise(&points, &[2, 0, 0, 0, 0, 0], &adoptable, 0.001).unwrap();
         assert_eq!(adopted, vec![2, 2, 2, 2, 0, 0]);
-        let none = adopt_deformed_noise(&points, &deformation, &[0; 6], 0.003, 0.001).unwrap();
+        let none = adopt_noise(&points, &[0; 6], &adoptable, 0.001).unwrap();
         assert_eq!(none, vec![0; 6]);
     }
 
@@ -215,6 +214,9 @@ mod tests {
         let deformed = cells(["######", "......", "......"]);
         let regions = grow(GRID, &deformed, [(GRID.cell(0, 0), 1), (GRID.cell(5, 0), 2)], 2);
         assert_eq!(regions, vec![vec![0, 1, 2], vec![3, 4, 5]]);
+        // A region beyond the count still holds its share.
+        let regions = grow(GRID, &deformed, [(GRID.cell(0, 0), 1), (GRID.cell(5, 0), 3)], 2);
+        assert_eq!(regions, vec![vec![0, 1, 2], vec![]]);
     }
 
     #[test]
