@@ -306,12 +306,12 @@ impl Perceiver {
             field
         };
         let deformed = || {
-            let (pixels, r0) = (&candidates.deformed, self.reference.r_m());
-            let uv = self.pixel_grid().raster_uv(pixels);
+            let (pixels, r0, grid) = (&candidates.deformed, self.reference.r_m(), self.pixel_grid());
+            let uv = grid.raster_uv(pixels);
             DeformedPoints {
                 points_m: pixels.iter().map(|&i| Point3::from(dirs[i as usize].map(|d| d * r[i as usize]))).collect(),
                 pixels: uv.iter().map(|&(u, v)| [u as f32, v as f32]).collect(),
-                cells: uv.iter().map(|&(u, v)| Some(self.pixel_grid().cell(u, v))).collect(),
+                cells: uv.iter().map(|&(u, v)| Some(grid.cell(u, v))).collect(),
                 deformation_m: pixels.iter().map(|&i| r0[i as usize] - r[i as usize]).collect(),
             }
         };
@@ -368,20 +368,22 @@ impl Perceiver {
             }
             field
         };
-        let deformed = || DeformedPoints {
-            points_m: candidates.deformed.iter().map(|&i| cloud.points_m[i as usize]).collect(),
-            pixels: candidates.deformed.iter().map(|&i| projected[i as usize].0).collect(),
-            cells: candidates.deformed.iter().map(|&i| self.pixel_grid().cell_at(projected[i as usize].0)).collect(),
-            deformation_m: candidates.deformed.iter().map(|&i| r0[i as usize] - r[i as usize]).collect(),
+        let deformed = || {
+            let (indices, grid) = (&candidates.deformed, self.pixel_grid());
+            DeformedPoints {
+                points_m: indices.iter().map(|&i| cloud.points_m[i as usize]).collect(),
+                pixels: indices.iter().map(|&i| projected[i as usize].0).collect(),
+                cells: indices.iter().map(|&i| grid.cell_at(projected[i as usize].0)).collect(),
+                deformation_m: indices.iter().map(|&i| r0[i as usize] - r[i as usize]).collect(),
+            }
         };
         self.finish(input, candidates.deformed.len(), field, deformed)
     }
 
     /// The pixel (v·width + u) nearest to image coordinates `uv`, if inside the image.
-    fn pixel_index(&self, [u, v]: [f32; 2]) -> Option<u32> {
-        let (width, height) = (self.calibration.width() as f32, self.calibration.height() as f32);
-        let (u, v) = (u.round(), v.round());
-        (u >= 0.0 && v >= 0.0 && u < width && v < height).then_some((v * width + u) as u32)
+    fn pixel_index(&self, uv: [f32; 2]) -> Option<u32> {
+        let (u, v) = self.pixel_grid().nearest_pixel(uv)?;
+        Some((v * self.calibration.width() as usize + u) as u32)
     }
 
     /// The label image of a perception of `depth` (the same frame): every deformed pixel within

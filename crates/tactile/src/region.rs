@@ -54,11 +54,16 @@ impl PixelGrid {
         ((v + 1) * self.stride() + u + 1) as u32
     }
 
-    /// The cell of the pixel nearest to image coordinates (u, v), if inside the image.
-    pub fn cell_at(&self, [u, v]: [f32; 2]) -> Option<u32> {
+    /// The pixel (u, v) nearest to image coordinates `uv`, if inside the image (NaN is not).
+    pub fn nearest_pixel(&self, [u, v]: [f32; 2]) -> Option<(usize, usize)> {
         let (u, v) = (u.round(), v.round());
         let inside = u >= 0.0 && v >= 0.0 && u < self.width as f32 && v < self.height as f32;
-        inside.then(|| self.cell(u as usize, v as usize))
+        inside.then_some((u as usize, v as usize))
+    }
+
+    /// The cell of the pixel nearest to image coordinates `uv`, if inside the image.
+    pub fn cell_at(&self, uv: [f32; 2]) -> Option<u32> {
+        self.nearest_pixel(uv).map(|(u, v)| self.cell(u, v))
     }
 
     /// (u, v) of each row-major pixel index of this grid's image, dividing only where the row
