@@ -28,13 +28,19 @@ fn pressed_depth(calib: &Calibration) -> RadialDepth {
     depth
 }
 
+/// [`pressed_depth`] of the default sensor, written as `depth.png` (µm) into `dir`.
+fn pressed_png(dir: &std::path::Path) -> (Calibration, RadialDepth, std::path::PathBuf) {
+    let calib = Calibration::densetact_default();
+    let depth = pressed_depth(&calib);
+    let png = dir.join("depth.png");
+    sensor::write_depth_png_um(&png, &depth).unwrap();
+    (calib, depth, png)
+}
+
 #[test]
 fn depth_png_gives_one_contact_and_writes_the_pictures() {
     let dir = tempfile::tempdir().unwrap();
-    let calib = Calibration::densetact_default();
-    let depth = pressed_depth(&calib);
-    let png = dir.path().join("depth.png");
-    sensor::write_depth_png_um(&png, &depth).unwrap();
+    let (calib, depth, png) = pressed_png(dir.path());
     let out_dir = dir.path().join("out");
     let report = json_of(&pinch(&["perceive", "--depth", path_str(&png), "--json", "--out", path_str(&out_dir)]));
     let clusters = report["clusters"].as_array().unwrap();
@@ -77,10 +83,7 @@ fn depth_png_gives_one_contact_and_writes_the_pictures() {
 #[test]
 fn a_config_can_measure_each_contact_over_its_whole_region() {
     let dir = tempfile::tempdir().unwrap();
-    let calib = Calibration::densetact_default();
-    let depth = pressed_depth(&calib);
-    let png = dir.path().join("depth.png");
-    sensor::write_depth_png_um(&png, &depth).unwrap();
+    let (calib, _, png) = pressed_png(dir.path());
     let config = dir.path().join("whole.toml");
     std::fs::write(
         &config,
