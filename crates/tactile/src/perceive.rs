@@ -9,7 +9,8 @@
 //! parameters, ours are chosen so that a 4 %-sampled undeformed gel is noise while the thinnest
 //! catalogue object (a 0.8 mm wire) is a cluster, and so that contacts 2 mm apart stay apart.
 //! Beyond the paper, [`PerceptionConfig::join_pieces`] joins the clusters that are pieces
-//! of one contact before the four are chosen ([`crate::saddle`]), and
+//! of one contact before the four are chosen, and the pieces of DBSCAN's deformed noise that
+//! belong to one of them ([`crate::saddle`]), and
 //! [`PerceptionConfig::measure_full_region`] measures each kept cluster over its whole contact
 //! region at full resolution rather than over its sampled points ([`crate::region`]).
 //!
@@ -27,7 +28,7 @@
 pub mod overlay;
 
 use crate::cluster::{Cluster, ClusterInput, deformation_depth_m};
-use crate::dbscan::{AnchorLabels, DbscanError, DbscanParams, dbscan};
+use crate::dbscan::{AnchorLabels, Clustering, DbscanError, DbscanParams, dbscan};
 use crate::pca::pca3;
 use crate::region::{self, DeformedPoints, PixelGrid};
 use crate::saddle::{self, DeformationField, PieceJoin};
@@ -512,10 +513,14 @@ impl Perceiver {
                 members[*k as usize].push(i as u32);
             }
         }
-        if let Some(rule) = &self.config.join_pieces
-            && members.len() >= 2
-        {
-            members = self.join_pieces(members, &input, field, rule);
+        if let Some(rule) = &self.config.join_pieces {
+            let cluster_count = members.len();
+            if rule.noise_pieces && cluster_count >= 1 {
+                members.extend(self.noise_pieces(&clustering, &input)?);
+            }
+            if members.len() >= 2 {
+                members = self.join_pieces(members, cluster_count, &input, field, rule);
+            }
         }
         // Largest first; a stable sort keeps DBSCAN's order among equal sizes.
         let mut ranked: Vec<usize> = (0..members.len()).collect();
@@ -590,13 +595,35 @@ impl Perceiver {
         Ok(())
     }
 
+    /// The deformed points DBSCAN left as noise, in pieces of points chained within eps
+    /// ([`PieceJoin::noise_pieces`]): DBSCAN with one sample, which links exactly those.
+    fn noise_pieces(&self, clustering: &Clustering, input: &SampledPoints) -> Result<Vec<Vec<u32>>, DbscanError> {
+        let threshold = self.threshold();
+        let noise: Vec<u32> = (0..clustering.labels.len() as u32)
+            .filter(|&i| clustering.labels[i as usize].is_none() && input.deformation[i as usize] > threshold)
+            .collect();
+        let points: Vec<Point3<f32>> = noise.iter().map(|&i| input.points[i as usize]).collect();
+        let chained = dbscan(&points, &DbscanParams { min_samples: 1, ..self.config.dbscan })?;
+        let mut pieces = vec![Vec::new(); chained.cluster_count];
+        for (&i, label) in noise.iter().zip(&chained.labels) {
+            // With one sample every point is a core point, so every label is Some.
+            if let Some(k) = label {
+                pieces[*k as usize].push(i);
+            }
+        }
+        Ok(pieces)
+    }
+
     /// Joins the clusters that are pieces of one contact ([`crate::saddle`]); a joined cluster
     /// keeps the place of its lowest-numbered piece and lists its points in ascending order.
-    /// `field(floor)` builds the deformation field above `floor`; it is not built when no two
-    /// clusters lie near enough to join.
+    /// `members` holds the `cluster_count` clusters first and then any noise pieces, which join
+    /// like clusters but are dropped unless they join one. `field(floor)` builds the
+    /// deformation field above `floor`; it is not built when no two pieces lie near enough to
+    /// join.
     fn join_pieces(
         &self,
-        members: Vec<Vec<u32>>,
+        mut members: Vec<Vec<u32>>,
+        cluster_count: usize,
         input: &SampledPoints,
         field: impl FnOnce(f32) -> DeformationField,
         rule: &PieceJoin,
@@ -618,6 +645,7 @@ impl Perceiver {
             *at
         };
         let Some(floor) = saddle::join_floor(&depths, &radii, rule, &mut gap) else {
+            members.truncate(cluster_count);
             return members;
         };
         let field = field(floor);
@@ -630,6 +658,7 @@ impl Perceiver {
         let saddles = saddle::saddles(&field, &seeds, n);
         if saddles.iter().all(|&s| s == 0.0) {
             // No two clusters meet above the floor: nothing to join.
+            members.truncate(cluster_count);
             return members;
         }
         let group = saddle::groups(&saddles, &depths, &radii, rule, gap);
@@ -637,6 +666,8 @@ impl Perceiver {
         for (k, points) in members.into_iter().enumerate() {
             joined[group[k]].extend(points);
         }
+        // A group is numbered by its lowest piece, so one past the clusters holds noise alone.
+        joined.truncate(cluster_count);
         joined.retain(|points| !points.is_empty());
         joined.iter_mut().for_each(|points| points.sort_unstable());
         joined

@@ -41,6 +41,16 @@
 //! left out: asking 0.02–0.03 less of an elongated piece whose long axis points at the other
 //! (a shank at its head), one or two more scenes per 500.
 //!
+//! DBSCAN's deformed noise joins too ([`PieceJoin::noise_pieces`]). With three or four objects
+//! pressed deep, the 5000-point truncation keeps one deformed pixel in ten or fewer, and a small
+//! piece of a contact (a screw's tip, 600 pixels of which 34 were sampled) can hold no core
+//! point: DBSCAN leaves it as noise, and the cluster of its object stands for the head alone.
+//! The deformed noise is therefore split into pieces of points chained within eps of each other,
+//! and each piece takes part in the join like a cluster, under the same rule; a piece that joins
+//! no cluster stays noise, so the join never adds a cluster. On the rendered scenes this placed
+//! the last four centroids of seeds 2024–2028 that were off by more than 0.5 mm (0.51–4.10 mm)
+//! within 0.002 mm, measured over the whole region ([`crate::region`]), and changed no count.
+//!
 //! The pairs are joined deepest saddle first, as a rising water level would merge the dents,
 //! and a joined group is measured as one: its depth is its deepest piece's, its gap to another
 //! group that of their nearest pieces. Otherwise a third cluster could join a piece far from it
@@ -76,6 +86,12 @@ pub struct PieceJoin {
     /// objects, metres; > 0 (may be infinite). The pieces of one object are partial contacts,
     /// a head's rim, a tip, a stretch of wire; a whole flat contact this wide is one piece.
     pub max_piece_radius_m: f64,
+    /// Whether DBSCAN's deformed noise takes part in the join beside the clusters, in pieces of
+    /// points chained within eps of each other. A piece of a contact that the 5000-point sample
+    /// left too sparse to hold a core point (a screw's tip, a stretch of wire) is then joined to
+    /// its object like any cluster; a noise piece that joins no cluster stays noise, so the
+    /// count of clusters never grows.
+    pub noise_pieces: bool,
 }
 
 impl Default for PieceJoin {
@@ -86,6 +102,7 @@ impl Default for PieceJoin {
             min_ratio: 0.40,
             max_gap_m: 0.006,
             max_piece_radius_m: 0.004,
+            noise_pieces: true,
         }
     }
 }
@@ -99,6 +116,7 @@ impl PieceJoin {
             min_ratio: ratio,
             max_gap_m: f64::INFINITY,
             max_piece_radius_m: f64::INFINITY,
+            noise_pieces: false,
         }
     }
 

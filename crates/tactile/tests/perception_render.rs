@@ -26,22 +26,22 @@
 //! of the 797 objects deformed in one piece. Long axis within 1.6° for the screws, the capsule and
 //! the dowel pin (the 32 of 57 single elongated objects seen as one cluster). With the pieces of a
 //! contact joined (`PerceptionConfig::join_pieces`, `pinch_tactile::saddle`, whose rule was fitted
-//! to these scenes and to those of seed 2025, and bounded after reading the misses of seed 2026):
-//! 499 of 500 right (99.8 %), 99.8 % of the 1246 centroids of the scenes counted right within
-//! 0.5 mm (max 0.73 mm), long axis within 1.6° for all 57 single elongated objects. On seeds 2027
-//! and 2028, which no choice saw: 497 and 497 of 500 (99.4 %; DBSCAN alone 326 and 337), 99.7 %
-//! and 99.9 % of the centroids within 0.5 mm, long axis within 1.4°. The assertions below are
-//! floors under these figures; with `PINCH_PRESSES=500` the joined floor is the 99 %.
-//! Measured besides over each cluster's whole contact region (`PerceptionConfig::
-//! measure_full_region`, `pinch_tactile::region`), the joined clusters place 99.92 %, 99.92 %,
-//! 99.84 %, 100 % and 100 % of the centroids of seeds 2024–2028 within 0.5 mm (6208 of 6212, against
-//! 6196 on the sampled points), long axis within 0.45°; the four left are pieces whose every
-//! sampled point was noise, farther than eps from their cluster, and seed 2025's case 271 below.
-//! The report lists every joined centroid off by more than 0.5 mm with its scene. Seed 2025's
-//! 4.09 mm (case 271, objects [8, 5, 11, 10]) is no join at all: the #10-24 screw touches in two
-//! pieces 8 mm apart (its head's rim, 35 sampled points, and its tip, 67) with no col between
-//! them above the join's floor, so DBSCAN's five clusters stay five; the four-cluster cap drops the
-//! smallest, the head's piece, and the count comes out right with the screw's centroid at its tip.
+//! to these scenes and to those of seed 2025, and bounded after reading the misses of seed 2026;
+//! DBSCAN's deformed noise joins in pieces too): 499 of 500 right (99.8 %), 99.9 % of the 1246
+//! centroids of the scenes counted right within 0.5 mm (max 0.51 mm), long axis within 1.6° for
+//! all 57 single elongated objects. On seeds 2027 and 2028, which no choice of the rule saw: 497
+//! and 498 of 500 (DBSCAN alone 326 and 337), 100 % of the centroids within 0.5 mm (max 0.49 and
+//! 0.38 mm), long axis within 1.4°. Measured besides over each cluster's whole contact region
+//! (`PerceptionConfig::measure_full_region`, `pinch_tactile::region`), the joined clusters place
+//! every one of the 6215 centroids of seeds 2024–2028 within 0.05 mm of the truth (max 0.020,
+//! 0.029, 0.026, 0.047 and 0.032 mm), long axis within 0.45°. The assertions below are floors
+//! under these figures; with `PINCH_PRESSES=500` the joined floor is the 99 %, and the
+//! whole-region bound is the 0.5 mm on every centroid. The report lists every joined
+//! centroid off by more than 0.5 mm with its scene. Before the noise joined, four centroids of
+//! the 6212 were off by 0.51–4.10 mm over the whole region: pieces of an object (a screw's tip,
+//! 600 pixels of which 34 were sampled) whose every sampled point was noise, farther than eps
+//! from their cluster, and seed 2025's case 271, whose screw's head piece was the fifth cluster
+//! that the cap dropped; now each joins its object (`pinch_tactile::saddle`).
 //!
 //! On the earlier single stream of scenes (68.0 %, 94.6 % one-piece), the pieces were measured
 //! apart: the bottleneck deformation between two pieces of one object, 1.9–3.0 mm, and between
@@ -69,12 +69,9 @@ const MIN_RIGHT_COUNT_ONE_PIECE: f64 = 0.9;
 const MIN_RIGHT_COUNT_JOINED: f64 = 0.99;
 /// Fraction of those scenes' objects whose centroid lies within 0.5 mm of the truth.
 const MIN_WITHIN_HALF_MM_JOINED: f64 = 0.98;
-/// The same, joined and with each cluster measured over its whole contact region.
-const MIN_WITHIN_HALF_MM_MEASURED: f64 = 0.995;
-/// The largest centroid error measured over the whole contact region (seen over seeds 2024–2028:
-/// 4.10 mm, seed 2025's case 271, whose head piece the four-cluster cap drops; otherwise 1.96 mm
-/// at most, pieces whose sampled points were all noise).
-const MAX_CENTROID_ERROR_MEASURED_MM: f64 = 5.0;
+/// The bound on every centroid error, met joined (noise pieces included) and measured
+/// over each cluster's whole contact region (seen over seeds 2024–2028: at most 0.03 mm).
+const MAX_CENTROID_ERROR_MEASURED_MM: f64 = 0.5;
 /// Fraction of correctly counted objects whose centroid must lie within 0.5 mm of the truth.
 const MIN_WITHIN_HALF_MM: f64 = 0.8;
 /// The same over the objects whose deformed region is one piece.
@@ -490,11 +487,6 @@ fn rendered_presses_are_counted_located_and_oriented() {
         joined_within_half_mm >= MIN_WITHIN_HALF_MM_JOINED,
         "{:.1} % of centroids within 0.5 mm with the pieces joined",
         100.0 * joined_within_half_mm
-    );
-    assert!(
-        measured_within_half_mm >= MIN_WITHIN_HALF_MM_MEASURED,
-        "{:.2} % of centroids within 0.5 mm measured over the whole contact region",
-        100.0 * measured_within_half_mm
     );
     assert!(
         measured_max_mm <= MAX_CENTROID_ERROR_MEASURED_MM,

@@ -483,3 +483,32 @@ fn measuring_the_full_region_keeps_the_clusters_and_an_undeformed_frame_empty() 
         assert!(axis_angle_rad(&a.centroid_m.coords, &b.centroid_m.coords) < 0.02);
     }
 }
+
+#[test]
+fn noise_pieces_join_the_cluster_they_belong_to_and_stay_noise_alone() {
+    let c = calib();
+    // A head 1.5 mm in radius and a tip 0.35 mm in radius, 4 mm deep, with the shank's 2.5 mm
+    // between them: too few pixels at the tip for a core point of 60 samples within 1 mm.
+    let (head, tip, far) = (dir(30.0, 0.0), dir(30.0, 40.0), dir(30.0, 200.0));
+    let (big, small) = ((1.5f64 / 11.5).to_degrees(), (0.35f64 / 11.5).to_degrees());
+    let shank = Indent { a: head, b: tip, half_width_rad: 0.3 / 11.5, depth_m: 0.0025 };
+    let depth = press(&c, &[disc(head, big), disc(tip, small), shank, disc(far, small)]);
+    let dbscan = DbscanParams { eps_m: 0.001, min_samples: 60 };
+    let without = PieceJoin { noise_pieces: false, ..PieceJoin::default() };
+    let config = |rule: PieceJoin| PerceptionConfig { join_pieces: Some(rule), dbscan, ..Default::default() };
+    let alone = perceive(&depth, &c, &config(without)).unwrap();
+    let joined = perceive(&depth, &c, &config(PieceJoin::default())).unwrap();
+    assert_eq!((alone.dbscan_cluster_count, alone.clusters.len(), joined.clusters.len()), (1, 1, 1));
+    let near = |p: &Perception, at: &Vector3<f64>| {
+        let pressed = |&i: &u32| axis_angle_rad(&p.points_m[i as usize].coords.cast(), at) < 0.05;
+        let sampled =
+            (0..p.points_m.len() as u32).filter(|i| pressed(i) && p.deformation_m[*i as usize] > 0.003).count();
+        (p.clusters[0].point_indices.iter().filter(|i| pressed(i)).count(), sampled)
+    };
+    let (tip_alone, tip_sampled) = near(&alone, &tip);
+    assert!(tip_sampled > 10 && tip_alone == 0, "the tip is DBSCAN noise: {tip_alone} of {tip_sampled} clustered");
+    assert_eq!(near(&joined, &tip), (tip_sampled, tip_sampled), "the shank's saddle joins the whole tip");
+    assert_eq!(near(&joined, &far).0, 0, "a noise piece across undeformed gel stays noise");
+    let towards_tip = |p: &Perception| axis_angle_rad(&p.clusters[0].centroid_m.coords.cast(), &tip);
+    assert!(towards_tip(&joined) < towards_tip(&alone));
+}
