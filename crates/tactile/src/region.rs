@@ -24,12 +24,13 @@
 //! connected-component labelling, as in Rosenfeld and Pfaltz, *J. ACM* 13, 1966): a region that
 //! the seeds of one cluster alone reach is that cluster's whole, and only a region reached from
 //! two or more is grown pixel by pixel. On the rendered presses of `pinch bench perception`
-//! (perf, one core) this took the growth from about 0.33 ms a frame to 0.18 ms. The cluster's centroid, PCA
-//! axes, image pose and deformation depth are then measured over that region; its point indices
-//! and the contact estimate `p_obj` stay on the sampled points, as the paper defines them (the
-//! least deformed 30 % of the cluster, which take in the undeformed points DBSCAN added at its
-//! rim). A point cloud reaches the grid through the pixels its points project to: a sparse cloud
-//! leaves holes in the grid and so grows less.
+//! (perf, one core) this took the growth from about 0.33 ms a frame to 0.18 ms.
+//!
+//! The cluster's centroid, PCA axes, image pose and deformation depth are then measured over that
+//! region; its point indices and the contact estimate `p_obj` stay on the sampled points, as the
+//! paper defines them (the least deformed 30 % of the cluster, which take in the undeformed points
+//! DBSCAN added at its rim). A point cloud reaches the grid through the pixels its points project
+//! to: a sparse cloud leaves holes in the grid and so grows less.
 
 use crate::dbscan::{AnchorLabels, DbscanError};
 use crate::disjoint_sets::DisjointSets;
@@ -155,12 +156,13 @@ pub(crate) fn grow(
     let runs = Runs::of(cells);
     let mut sets = DisjointSets::new(runs.spans.len());
     runs.join_rows(grid.stride(), &mut sets);
-    let mut owner = vec![0u16; runs.spans.len()];
+    // The label of each region, kept at its root run: 0 for none, CONTESTED for several.
+    let mut root_owner = vec![0u16; runs.spans.len()];
     for (run, label) in runs.locate(&seeds) {
-        let root = &mut owner[sets.find(run)];
+        let root = &mut root_owner[sets.find(run)];
         *root = if *root == 0 || *root == label { label } else { CONTESTED };
     }
-    let owner: Vec<u16> = (0..runs.spans.len()).map(|run| owner[sets.find(run)]).collect();
+    let owner: Vec<u16> = (0..runs.spans.len()).map(|run| root_owner[sets.find(run)]).collect();
     let points_of = |span: &Span| &runs.points[span.first as usize..span.end as usize];
     let mut regions = vec![Vec::new(); cluster_count];
     for (span, &label) in runs.spans.iter().zip(&owner) {
