@@ -186,10 +186,22 @@ fn perception(
             )
         };
         println!("perception on one core, {frames} rendered presses (1–4 objects), {iterations} calls each:");
+        println!("  options beyond the paper: {}", beyond_the_paper(&report.config));
         line("  full frame 640×640 → clusters, PCA, p_obj", &report.full_frame);
         line(&format!("  DBSCAN alone on the sampled cloud ({mean_sampled_points:.0} points)"), &report.dbscan_alone);
     }
     Ok(())
+}
+
+/// The perception options beyond the paper that `config` turns on, so that timings of different
+/// configurations are never read as one.
+fn beyond_the_paper(config: &PerceptionConfig) -> String {
+    let join = config.join_pieces.map(|rule| {
+        if rule.noise_pieces { "join_pieces (with noise pieces)" } else { "join_pieces (without noise pieces)" }
+    });
+    let region = config.measure_full_region.then_some("measure_full_region");
+    let on: Vec<&str> = join.into_iter().chain(region).collect();
+    if on.is_empty() { "none (the paper's pipeline)".to_owned() } else { on.join(", ") }
 }
 
 #[derive(Clone, Copy, Serialize)]

@@ -194,3 +194,23 @@ fn bench_perception_reports_timings() {
         assert!(export.join(file).exists(), "{file}");
     }
 }
+
+#[test]
+fn bench_perception_names_the_options_beyond_the_paper() {
+    let dir = tempfile::tempdir().unwrap();
+    let config = dir.path().join("full.toml");
+    std::fs::write(&config, "measure_full_region = true\n[join_pieces]\nnoise_pieces = false\n").unwrap();
+    let options = |extra: &[&str]| {
+        let mut args = vec!["bench", "perception", "--frames", "1", "--iterations", "2"];
+        args.extend_from_slice(extra);
+        let out = pinch(&args);
+        assert!(out.status.success(), "{}", stderr(&out));
+        let stdout = text(&out.stdout);
+        stdout.lines().find_map(|l| l.trim().strip_prefix("options beyond the paper: ")).map(str::to_owned)
+    };
+    assert_eq!(options(&[]).as_deref(), Some("none (the paper's pipeline)"));
+    assert_eq!(
+        options(&["--config", path_str(&config)]).as_deref(),
+        Some("join_pieces (without noise pieces), measure_full_region")
+    );
+}
