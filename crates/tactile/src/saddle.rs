@@ -49,7 +49,8 @@
 //! and each piece takes part in the join like a cluster, under the same rule; a piece that joins
 //! no cluster stays noise, so the join never adds a cluster. On the rendered scenes this placed
 //! the last four centroids of seeds 2024–2028 that were off by more than 0.5 mm (0.51–4.10 mm)
-//! within 0.002 mm, measured over the whole region ([`crate::region`]), and changed no count.
+//! within 0.002 mm, measured over the whole region ([`crate::region`]), and changed one count
+//! of the 2500 scenes (seed 2028: 498 right, not 497).
 //!
 //! The pairs are joined deepest saddle first, as a rising water level would merge the dents,
 //! and a joined group is measured as one: its depth is its deepest piece's, its gap to another

@@ -195,7 +195,7 @@ pub enum ProjectionSection {
         /// Polar angle at the image-circle edge, degrees.
         edge_polar_deg: f64,
     },
-    /// θ = Σₖ coefficients_rad[k] · (ρ / circle_radius_px)ᵏ, radians.
+    /// θ = Σₖ coefficients_rad\[k\] · (ρ / circle_radius_px)ᵏ, radians.
     Polynomial {
         /// Polynomial coefficients, radians, lowest order first; the first must be 0.
         coefficients_rad: Vec<f64>,
