@@ -73,6 +73,17 @@ pub struct Clustering {
 }
 
 impl Clustering {
+    /// The point indices of each cluster, ascending, in cluster order.
+    pub fn members(&self) -> Vec<Vec<u32>> {
+        let mut members = vec![Vec::new(); self.cluster_count];
+        for (i, label) in self.labels.iter().enumerate() {
+            if let Some(k) = label {
+                members[*k as usize].push(i as u32);
+            }
+        }
+        members
+    }
+
     /// The labels as scikit-learn writes them: cluster number, or −1 for noise.
     pub fn sklearn_labels(&self) -> Vec<i64> {
         self.labels.iter().map(|l| l.map_or(-1, i64::from)).collect()

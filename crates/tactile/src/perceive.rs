@@ -28,7 +28,7 @@
 pub mod overlay;
 
 use crate::cluster::{Cluster, ClusterInput, deformation_depth_m};
-use crate::dbscan::{AnchorLabels, Clustering, DbscanError, DbscanParams, dbscan};
+use crate::dbscan::{AnchorLabels, DbscanError, DbscanParams, dbscan};
 use crate::pca::pca3;
 use crate::region::{self, DeformedPoints, PixelGrid};
 use crate::saddle::{self, DeformationField, PieceJoin};
@@ -507,16 +507,21 @@ impl Perceiver {
         deformed: impl FnOnce() -> DeformedPoints,
     ) -> Result<Perception, PerceptionError> {
         let clustering = dbscan(&input.points, &self.config.dbscan)?;
-        let mut members: Vec<Vec<u32>> = vec![Vec::new(); clustering.cluster_count];
-        for (i, label) in clustering.labels.iter().enumerate() {
-            if let Some(k) = label {
-                members[*k as usize].push(i as u32);
-            }
-        }
+        let mut members = clustering.members();
+        // Both options beyond the paper read the deformed noise; the paper's pipeline skips it.
+        let noise_joins = self.config.join_pieces.is_some_and(|rule| rule.noise_pieces);
+        let deformed_noise: Vec<u32> = if noise_joins || self.config.measure_full_region {
+            let threshold = self.threshold();
+            (0..input.points.len() as u32)
+                .filter(|&i| clustering.labels[i as usize].is_none() && input.deformation[i as usize] > threshold)
+                .collect()
+        } else {
+            Vec::new()
+        };
         if let Some(rule) = &self.config.join_pieces {
             let cluster_count = members.len();
             if rule.noise_pieces && cluster_count >= 1 {
-                members.extend(self.noise_pieces(&clustering, &input)?);
+                members.extend(self.noise_pieces(&deformed_noise, &input)?);
             }
             if members.len() >= 2 {
                 members = self.join_pieces(members, cluster_count, &input, field, rule);
@@ -543,8 +548,7 @@ impl Perceiver {
         if self.config.measure_full_region && !clusters.is_empty() {
             // What the cap left out holds its own pixels, so that no kept cluster grows into them.
             let beyond_cap: Vec<u32> = members.concat();
-            let noise: Vec<bool> = clustering.labels.iter().map(Option::is_none).collect();
-            let known = KnownPoints { labels: &labels, noise: &noise, beyond_cap: &beyond_cap };
+            let known = KnownPoints { labels: &labels, deformed_noise: &deformed_noise, beyond_cap: &beyond_cap };
             self.measure_regions(&mut clusters, &input, known, deformed())?;
         }
         Ok(Perception {
@@ -571,10 +575,9 @@ impl Perceiver {
         deformed: DeformedPoints,
     ) -> Result<(), PerceptionError> {
         let threshold = self.threshold();
-        let eps_m = self.config.dbscan.eps_m;
-        let adoptable: Vec<bool> =
-            (0..known.noise.len()).map(|i| known.noise[i] && input.deformation[i] > threshold).collect();
-        let adopted = region::adopt_noise(&input.points, known.labels, &adoptable, eps_m)?;
+        let mut adoptable = vec![false; input.points.len()];
+        known.deformed_noise.iter().for_each(|&i| adoptable[i as usize] = true);
+        let adopted = region::adopt_noise(&input.points, known.labels, &adoptable, self.config.dbscan.eps_m)?;
         let grid = self.pixel_grid();
         let beyond_cap = clusters.len() as u16 + 1;
         let labelled = (0..adopted.len()).filter(|&i| adopted[i] > 0).map(|i| (i, u16::from(adopted[i])));
@@ -595,23 +598,13 @@ impl Perceiver {
         Ok(())
     }
 
-    /// The deformed points DBSCAN left as noise, in pieces of points chained within eps
-    /// ([`PieceJoin::noise_pieces`]): DBSCAN with one sample, which links exactly those.
-    fn noise_pieces(&self, clustering: &Clustering, input: &SampledPoints) -> Result<Vec<Vec<u32>>, DbscanError> {
-        let threshold = self.threshold();
-        let noise: Vec<u32> = (0..clustering.labels.len() as u32)
-            .filter(|&i| clustering.labels[i as usize].is_none() && input.deformation[i as usize] > threshold)
-            .collect();
-        let points: Vec<Point3<f32>> = noise.iter().map(|&i| input.points[i as usize]).collect();
+    /// The deformed points DBSCAN left as noise (`deformed_noise`), in pieces of points chained
+    /// within eps ([`PieceJoin::noise_pieces`]): DBSCAN with one sample, which links exactly those.
+    fn noise_pieces(&self, deformed_noise: &[u32], input: &SampledPoints) -> Result<Vec<Vec<u32>>, DbscanError> {
+        let points: Vec<Point3<f32>> = deformed_noise.iter().map(|&i| input.points[i as usize]).collect();
         let chained = dbscan(&points, &DbscanParams { min_samples: 1, ..self.config.dbscan })?;
-        let mut pieces = vec![Vec::new(); chained.cluster_count];
-        for (&i, label) in noise.iter().zip(&chained.labels) {
-            // With one sample every point is a core point, so every label is Some.
-            if let Some(k) = label {
-                pieces[*k as usize].push(i);
-            }
-        }
-        Ok(pieces)
+        let pieces = chained.members();
+        Ok(pieces.into_iter().map(|piece| piece.iter().map(|&j| deformed_noise[j as usize]).collect()).collect())
     }
 
     /// Joins the clusters that are pieces of one contact ([`crate::saddle`]); a joined cluster
@@ -678,8 +671,8 @@ impl Perceiver {
 struct KnownPoints<'a> {
     /// The kept cluster's label, 0 for none.
     labels: &'a [u8],
-    /// Whether DBSCAN left the point as noise.
-    noise: &'a [bool],
+    /// The points DBSCAN left as noise that are deformed beyond the threshold, ascending.
+    deformed_noise: &'a [u32],
     /// The points of the clusters beyond `max_clusters`.
     beyond_cap: &'a [u32],
 }
